@@ -1,0 +1,1 @@
+"""Calibration: estimating a person's profile from recorded calibration data."""

@@ -1,0 +1,186 @@
+"""Generate the Python message classes (`_messages.py`) from `spec.toml`.
+
+Run ``python -m firmware_protocol.pygen`` after editing the spec; a test fails while the
+checked-in file differs from what this writes.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from firmware_protocol.spec import MessageSpec, ProtocolSpec, load_spec
+
+OUTPUT = Path(__file__).with_name("_messages.py")
+
+
+def _enum_class(name: str) -> str:
+    return "".join(p.capitalize() for p in name.split("_"))
+
+
+def _field_annotation(f) -> str:
+    return "tuple[int, ...]" if f.count > 1 else "int"
+
+
+def _default(f) -> str:
+    return f"({', '.join(['0'] * f.count)},)" if f.count > 1 else "0"
+
+
+def _allowed(spec: ProtocolSpec, f) -> str:
+    if not f.enum:
+        return "None"
+    return (
+        "frozenset({" + ", ".join(str(v) for v in sorted(spec.enums[f.enum].values.values())) + "})"
+    )
+
+
+def _gen_message(spec: ProtocolSpec, m: MessageSpec) -> list[str]:
+    cls = m.class_name
+    out = [
+        "",
+        "",
+        "@dataclass(slots=True)",
+        f"class {cls}(Message):",
+        f'    """{m.doc}',
+        "",
+        f"    Message type 0x{m.id:02X}, {m.direction.replace('_', ' ')}, "
+        f"payload {m.payload_size} bytes.",
+    ]
+    if m.fields:
+        out.append("")
+        out.append("    Fields:")
+        for f in m.fields:
+            unit = f" [{f.unit}]" if f.unit else ""
+            arr = (
+                f" ({f.count} values{', shape ' + str(list(f.shape)) if f.shape else ''})"
+                if f.count > 1
+                else ""
+            )
+            out.append(f"        {f.name}: {f.type}{arr}{unit}. {f.doc}")
+    out.append('    """')
+    out.append("")
+    out.append(f"    MSG_TYPE: ClassVar[int] = 0x{m.id:02X}")
+    out.append(f'    NAME: ClassVar[str] = "{m.name}"')
+    out.append(f'    DIRECTION: ClassVar[str] = "{m.direction}"')
+    out.append(f"    PAYLOAD_SIZE: ClassVar[int] = {m.payload_size}")
+    out.append(f'    _STRUCT: ClassVar[struct.Struct] = struct.Struct("{m.struct_format}")')
+    limits = ", ".join(
+        f'("{f.name}", {f.count}, {f.limits[0]}, {f.limits[1]}, {_allowed(spec, f)})'
+        for f in m.fields
+    )
+    out.append(f"    _LIMITS: ClassVar[tuple] = ({limits}{',' if len(m.fields) == 1 else ''})")
+    enums = [f'("{f.name}", {_allowed(spec, f)})' for f in m.fields if f.enum]
+    out.append(
+        f"    _ENUMS: ClassVar[tuple] = ({', '.join(enums)}{',' if len(enums) == 1 else ''})"
+    )
+    out.append("")
+    for f in m.fields:
+        out.append(f"    {f.name}: {_field_annotation(f)} = {_default(f)}")
+    out.append("    seq: int = 0  # frame header counter; set by the decoder, written by encode()")
+    out.append("")
+    # pack
+    out.append("    def pack_payload(self) -> bytes:")
+    out.append("        self._check()")
+    if m.fields:
+        args = ", ".join(f"*self.{f.name}" if f.count > 1 else f"self.{f.name}" for f in m.fields)
+        out.append(f"        return self._STRUCT.pack({args})")
+    else:
+        out.append('        return b""')
+    out.append("")
+    # unpack
+    out.append("    @classmethod")
+    out.append(f'    def unpack_payload(cls, payload: bytes, seq: int = 0) -> "{cls}":')
+    if m.fields:
+        out.append("        v = cls._STRUCT.unpack(payload)")
+        parts, i = [], 0
+        for f in m.fields:
+            if f.count > 1:
+                parts.append(f"v[{i}:{i + f.count}]")
+            else:
+                parts.append(f"v[{i}]")
+            i += f.count
+        out.append(f"        return cls({', '.join(parts)}, seq)")
+    else:
+        out.append("        if payload:")
+        out.append(f'            raise PayloadLengthError("{m.name} carries no payload")')
+        out.append("        return cls(seq)")
+    # SI accessors
+    for f in m.fields:
+        if not f.si:
+            continue
+        si = f.si
+        out.append("")
+        if "quantity" in si:
+            q = si["quantity"]
+            shape = tuple(f.shape) if f.shape else (f.count,)
+            out.append(
+                f"    def {si['name']}(self, ranges: SensorRanges = DEFAULT_RANGES) -> np.ndarray:"
+            )
+            out.append(
+                f'        """`{f.name}` in {si["unit"]}, shape {shape}, given the device\'s full-scale'
+                ' ranges."""'
+            )
+            out.append(
+                f"        return np.asarray(self.{f.name}, dtype=float).reshape({shape}) * "
+                f"ranges.{q}_scale"
+            )
+        else:
+            out.append("    @property")
+            out.append(f"    def {si['name']}(self) -> float:")
+            out.append(f'        """`{f.name}` in {si["unit"]}."""')
+            out.append(f"        return self.{f.name} * {si['scale']!r}")
+    return out
+
+
+def generate(spec: ProtocolSpec) -> str:
+    lines = [
+        "# Generated by `python -m firmware_protocol.pygen` from spec.toml. Do not edit.",
+        '"""Message dataclasses of the OOL Glove wire protocol (generated from spec.toml)."""',
+        "",
+        "from __future__ import annotations",
+        "",
+        "import struct",
+        "from dataclasses import dataclass",
+        "from enum import IntEnum, IntFlag",
+        "from typing import ClassVar",
+        "",
+        "import numpy as np",
+        "",
+        "from firmware_protocol.errors import PayloadLengthError",
+        "from firmware_protocol.message import Message",
+        "from firmware_protocol.units import DEFAULT_RANGES, SensorRanges",
+        "",
+        f"PROTOCOL_VERSION = {spec.version}",
+        f"MAX_FRAME_BYTES = {spec.max_frame_bytes}",
+        f'HEADER_STRUCT = struct.Struct("{spec.header_format}")',
+    ]
+    for e in spec.enums.values():
+        lines += ["", "", f"class {_enum_class(e.name)}(IntEnum):", f'    """{e.doc}"""', ""]
+        for k, v in sorted(e.values.items(), key=lambda kv: kv[1]):
+            lines.append(f"    {k.upper()} = {v}")
+    for b in spec.bitfields.values():
+        lines += ["", "", f"class {_enum_class(b.name)}(IntFlag):", f'    """{b.doc}"""', ""]
+        for k, v in sorted(b.bits.items(), key=lambda kv: kv[1]):
+            lines.append(f"    {k.upper()} = 1 << {v}")
+    for m in spec.messages:
+        lines += _gen_message(spec, m)
+    names = ", ".join(m.class_name for m in spec.messages)
+    lines += [
+        "",
+        "",
+        f"MESSAGE_CLASSES: tuple[type[Message], ...] = ({names})",
+        "MESSAGE_BY_TYPE: dict[int, type[Message]] = {c.MSG_TYPE: c for c in MESSAGE_CLASSES}",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    text = generate(load_spec())
+    OUTPUT.write_text(text)
+    print(f"wrote {OUTPUT}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
