@@ -117,8 +117,8 @@ def _gen_message(spec: ProtocolSpec, m: MessageSpec) -> list[str]:
                 f"    def {si['name']}(self, ranges: SensorRanges = DEFAULT_RANGES) -> np.ndarray:"
             )
             out.append(
-                f'        """`{f.name}` in {si["unit"]}, shape {shape}, given the device\'s full-scale'
-                ' ranges."""'
+                f'        """`{f.name}` in {si["unit"]}, shape {shape}, given the device\'s'
+                ' full-scale ranges."""'
             )
             out.append(
                 f"        return np.asarray(self.{f.name}, dtype=float).reshape({shape}) * "

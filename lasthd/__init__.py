@@ -1,1 +1,1 @@
-"""LaST-HD vision-language-action model (training, correction, inference). Filled in by later issues."""
+"""LaST-HD vision-language-action model: training, correction, inference (later issues)."""
