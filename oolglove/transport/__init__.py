@@ -1,0 +1,1 @@
+"""Transports: a glove opened from a URL (serial://, slcan://, can://, sim://, replay://)."""
