@@ -1,0 +1,591 @@
+"""Calibration profile: a person's hand geometry and IMU mounts (DESIGN.md section 5).
+
+The JSON file (``"format": "oolglove.profile"``, ``"version": 1``)::
+
+    {"format": "oolglove.profile", "version": 1, "side": "right", "created": "...Z",
+     "hand": {"mcp_positions": {"index": [x, y, z], "middle": .., "ring": .., "little": ..},
+              "thumb_cmc": [x, y, z],
+              "bone_lengths": {"thumb": [metacarpal, proximal, distal],
+                               "index": [proximal, middle, distal], ...}},
+     "imus": [{"index": 0, "segment": "hand", "q_segment_sensor": [w, x, y, z],
+               "gyro_bias": [x, y, z], "accel_bias": [x, y, z], "accel_scale": [x, y, z]}, ...]}
+
+Units and frames: positions in metres in the hand frame H, lengths in metres, ``gyro_bias``
+rad/s and ``accel_bias`` m/s^2 in the sensor frame S, ``accel_scale`` unitless per S axis.
+``q_segment_sensor`` (wxyz) rotates vectors from S into the segment frame.
+Sensor model these fields describe: ``gyro_meas = gyro_true + gyro_bias`` and
+``accel_meas = accel_scale * accel_true + accel_bias`` (per axis), so a consumer corrects with
+``(accel_meas - accel_bias) / accel_scale`` and ``gyro_meas - gyro_bias``.
+
+Optional fields (absent means the documented default):
+
+* ``imus[i].position``: the sensor's position on its segment, metres in the segment frame.
+  Default: mid-bone and 7 mm dorsal, ``[L/2, 0, 0.007]`` for a bone of length L; for the
+  ``hand`` segment ``[0.5 * middle_mcp_x, 0, 0.015]`` (back of the hand on the metacarpals).
+* ``coupling``: solver priors, see :class:`Coupling` (default DIP = 2/3 PIP, etc.).
+* ``quality``: free-form calibration quality figures ``{name: number or string}``.
+* ``subject``: a free-form label (string).
+
+Unknown extra top-level keys are kept (``extras``) and written back unchanged.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT = "oolglove.profile"
+VERSION = 1
+
+SIDES = ("right", "left")
+FINGERS = ("index", "middle", "ring", "little")
+CHAINS = ("thumb", *FINGERS)
+THUMB_BONES = ("metacarpal", "proximal", "distal")
+FINGER_BONES = ("proximal", "middle", "distal")
+SEGMENT_NAMES = (
+    "hand",
+    *(f"thumb_{b}" for b in THUMB_BONES),
+    *(f"{f}_{b}" for f in FINGERS for b in FINGER_BONES),
+)
+N_IMUS = 6
+IMU_NAMES = ("hand", "thumb", "index", "middle", "ring", "little")
+DEFAULT_SEGMENTS = ("hand", "thumb_proximal", *(f"{f}_middle" for f in FINGERS))
+
+#: Default sensor height above the bone axis (metres, segment +z).
+DEFAULT_SENSOR_HEIGHT = 0.007
+#: Default hand-IMU height above the metacarpal plane (metres, H +z).
+DEFAULT_HAND_SENSOR_HEIGHT = 0.015
+#: Tolerance (metres) on the middle MCP lying on H's +x axis (that is how H is defined).
+MIDDLE_MCP_AXIS_TOL = 2e-3
+_UNIT_TOL = 1e-6
+
+
+class ProfileError(ValueError):
+    """A calibration profile is malformed; the message names the offending field."""
+
+
+# ------------------------------------------------------------------------------------------
+# dataclasses
+
+
+def _vec(x: Any, n: int, name: str) -> tuple[float, ...]:
+    if isinstance(x, (str, bytes)) or not hasattr(x, "__len__"):
+        raise ProfileError(f"{name}: expected a list of {n} numbers, got {type(x).__name__}")
+    if len(x) != n:
+        raise ProfileError(f"{name}: expected {n} numbers, got {len(x)}")
+    out = []
+    for k, v in enumerate(x):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise ProfileError(f"{name}[{k}]: expected a number, got {type(v).__name__}")
+        v = float(v)
+        if not math.isfinite(v):
+            raise ProfileError(f"{name}[{k}]: not finite ({v})")
+        out.append(v)
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class HandGeometry:
+    """Skeleton geometry of one hand, metres, in the hand frame H.
+
+    ``mcp_positions``: finger -> MCP keypoint (3,) in H (the middle MCP lies on +x by the
+    definition of H). ``thumb_cmc``: thumb CMC keypoint (3,) in H. ``bone_lengths``:
+    chain -> three lengths (m): thumb (metacarpal, proximal, distal), fingers
+    (proximal, middle, distal).
+    """
+
+    mcp_positions: Mapping[str, tuple[float, float, float]]
+    thumb_cmc: tuple[float, float, float]
+    bone_lengths: Mapping[str, tuple[float, float, float]]
+
+    def __post_init__(self) -> None:
+        mcp = {
+            f: _vec(self.mcp_positions[f], 3, f"hand.mcp_positions.{f}")
+            for f in _require_keys(self.mcp_positions, FINGERS, "hand.mcp_positions")
+        }
+        bl = {
+            c: _vec(self.bone_lengths[c], 3, f"hand.bone_lengths.{c}")
+            for c in _require_keys(self.bone_lengths, CHAINS, "hand.bone_lengths")
+        }
+        for c, ls in bl.items():
+            for k, v in enumerate(ls):
+                if v <= 0.0:
+                    raise ProfileError(f"hand.bone_lengths.{c}[{k}]: must be > 0 m, got {v}")
+                if v > 0.3:
+                    raise ProfileError(f"hand.bone_lengths.{c}[{k}]: {v} m is not a finger bone")
+        object.__setattr__(self, "mcp_positions", mcp)
+        object.__setattr__(self, "bone_lengths", bl)
+        object.__setattr__(self, "thumb_cmc", _vec(self.thumb_cmc, 3, "hand.thumb_cmc"))
+        mx, my, mz = mcp["middle"]
+        if mx <= 0.0:
+            raise ProfileError(
+                f"hand.mcp_positions.middle: x must be > 0 m (H +x points "
+                f"from the wrist to the middle MCP), got {mx}"
+            )
+        if abs(my) > MIDDLE_MCP_AXIS_TOL or abs(mz) > MIDDLE_MCP_AXIS_TOL:
+            raise ProfileError(
+                f"hand.mcp_positions.middle: must lie on H's +x axis (|y|, |z| <= "
+                f"{MIDDLE_MCP_AXIS_TOL} m), got {list(mcp['middle'])}"
+            )
+
+    def bone_length(self, segment: str) -> float | None:
+        """Length (m) of a segment's bone; ``None`` for ``hand``."""
+        if segment == "hand":
+            return None
+        chain, bone = _split_segment(segment)
+        bones = THUMB_BONES if chain == "thumb" else FINGER_BONES
+        return self.bone_lengths[chain][bones.index(bone)]
+
+    def mirrored(self) -> HandGeometry:
+        """The same hand mirrored left<->right (y -> -y in H)."""
+        return HandGeometry(
+            {f: (x, -y, z) for f, (x, y, z) in self.mcp_positions.items()},
+            (self.thumb_cmc[0], -self.thumb_cmc[1], self.thumb_cmc[2]),
+            dict(self.bone_lengths),
+        )
+
+    def to_dict(self) -> dict:
+        return {
+            "mcp_positions": {f: list(self.mcp_positions[f]) for f in FINGERS},
+            "thumb_cmc": list(self.thumb_cmc),
+            "bone_lengths": {c: list(self.bone_lengths[c]) for c in CHAINS},
+        }
+
+    @classmethod
+    def from_dict(cls, d: Any) -> HandGeometry:
+        d = _mapping(d, "hand")
+        for key in ("mcp_positions", "thumb_cmc", "bone_lengths"):
+            if key not in d:
+                raise ProfileError(f"hand.{key}: missing")
+        return cls(
+            _mapping(d["mcp_positions"], "hand.mcp_positions"),
+            d["thumb_cmc"],
+            _mapping(d["bone_lengths"], "hand.bone_lengths"),
+        )
+
+    @classmethod
+    def average_adult(cls, side: str = "right") -> HandGeometry:
+        """An average adult hand (hand length ~0.19 m), right or left (left mirrors y)."""
+        g = cls(
+            mcp_positions={
+                "index": (0.092, 0.024, 0.0),
+                "middle": (0.095, 0.0, 0.0),
+                "ring": (0.089, -0.019, 0.0),
+                "little": (0.080, -0.036, 0.0),
+            },
+            thumb_cmc=(0.030, 0.036, -0.012),
+            bone_lengths={
+                "thumb": (0.046, 0.032, 0.027),
+                "index": (0.042, 0.025, 0.020),
+                "middle": (0.046, 0.028, 0.022),
+                "ring": (0.043, 0.027, 0.021),
+                "little": (0.034, 0.020, 0.019),
+            },
+        )
+        return g if _side(side) == "right" else g.mirrored()
+
+
+@dataclass(frozen=True)
+class ImuMount:
+    """One IMU module: mount segment, sensor-to-segment rotation, sensor calibration.
+
+    ``index``: module 0..5 (0 hand, 1 thumb, 2 index, 3 middle, 4 ring, 5 little).
+    ``segment``: one of :data:`SEGMENT_NAMES`. ``q_segment_sensor``: wxyz, rotates S ->
+    segment frame. ``gyro_bias`` rad/s, ``accel_bias`` m/s^2, ``accel_scale`` unitless (all
+    per S axis; model in the module docstring). ``position``: the sensor's position on its
+    segment, metres in the segment frame, ``None`` for the documented default.
+    """
+
+    index: int
+    segment: str
+    q_segment_sensor: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    gyro_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    accel_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    accel_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    position: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        p = f"imus[{self.index}]"
+        if isinstance(self.index, bool) or not isinstance(self.index, (int, np.integer)):
+            raise ProfileError(f"imus[].index: expected an integer, got {self.index!r}")
+        if not 0 <= int(self.index) < N_IMUS:
+            raise ProfileError(f"imus[].index: must be 0..{N_IMUS - 1}, got {self.index}")
+        object.__setattr__(self, "index", int(self.index))
+        if not isinstance(self.segment, str):
+            raise ProfileError(f"{p}.segment: expected a string, got {self.segment!r}")
+        if self.segment not in SEGMENT_NAMES:
+            raise ProfileError(
+                f"{p}.segment: unknown segment {self.segment!r} (known: {', '.join(SEGMENT_NAMES)})"
+            )
+        q = _vec(self.q_segment_sensor, 4, f"{p}.q_segment_sensor")
+        n = math.sqrt(sum(v * v for v in q))
+        if abs(n - 1.0) > _UNIT_TOL:
+            raise ProfileError(f"{p}.q_segment_sensor: not a unit quaternion (norm {n:.9f})")
+        object.__setattr__(self, "q_segment_sensor", q)
+        object.__setattr__(self, "gyro_bias", _vec(self.gyro_bias, 3, f"{p}.gyro_bias"))
+        object.__setattr__(self, "accel_bias", _vec(self.accel_bias, 3, f"{p}.accel_bias"))
+        sc = _vec(self.accel_scale, 3, f"{p}.accel_scale")
+        for k, v in enumerate(sc):
+            if not 0.5 < v < 2.0:
+                raise ProfileError(f"{p}.accel_scale[{k}]: must be in (0.5, 2), got {v}")
+        object.__setattr__(self, "accel_scale", sc)
+        if self.position is not None:
+            object.__setattr__(self, "position", _vec(self.position, 3, f"{p}.position"))
+
+    def to_dict(self) -> dict:
+        d = {
+            "index": self.index,
+            "segment": self.segment,
+            "q_segment_sensor": list(self.q_segment_sensor),
+            "gyro_bias": list(self.gyro_bias),
+            "accel_bias": list(self.accel_bias),
+            "accel_scale": list(self.accel_scale),
+        }
+        if self.position is not None:
+            d["position"] = list(self.position)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Any, k: int) -> ImuMount:
+        d = _mapping(d, f"imus[{k}]")
+        for key in ("index", "segment"):
+            if key not in d:
+                raise ProfileError(f"imus[{k}].{key}: missing")
+        known = {
+            "index",
+            "segment",
+            "q_segment_sensor",
+            "gyro_bias",
+            "accel_bias",
+            "accel_scale",
+            "position",
+        }
+        unknown = set(d) - known
+        if unknown:
+            raise ProfileError(f"imus[{k}]: unknown field(s) {sorted(unknown)}")
+        return cls(**{key: d[key] for key in known if key in d})
+
+
+def _default_coupling(value: float) -> dict[str, float]:
+    return dict.fromkeys(FINGERS, value)
+
+
+@dataclass(frozen=True)
+class Coupling:
+    """Joint-coupling priors for the solver (unitless ratios).
+
+    ``dip_pip_ratio[f]``: DIP flexion = ratio * PIP flexion (default 2/3).
+    ``mcp_share[f]``: MCP flexion = share * (MCP + PIP flexion) when only their sum is
+    observed, e.g. an IMU on the middle phalanx (default 0.5).
+    ``thumb_ip_mcp_ratio``: thumb IP = ratio * thumb MCP (default 0.8).
+    ``thumb_mcp_share``: thumb MCP = share * (CMC flexion + MCP) (default 0.5).
+    """
+
+    dip_pip_ratio: Mapping[str, float] = field(default_factory=lambda: _default_coupling(2 / 3))
+    mcp_share: Mapping[str, float] = field(default_factory=lambda: _default_coupling(0.5))
+    thumb_ip_mcp_ratio: float = 0.8
+    thumb_mcp_share: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name, lo, hi in (("dip_pip_ratio", 0.0, 2.0), ("mcp_share", 0.0, 1.0)):
+            m = _mapping(getattr(self, name), f"coupling.{name}")
+            vals = {}
+            for f in _require_keys(m, FINGERS, f"coupling.{name}"):
+                v = _vec([m[f]], 1, f"coupling.{name}.{f}")[0]
+                if not lo <= v <= hi:
+                    raise ProfileError(f"coupling.{name}.{f}: must be in [{lo}, {hi}], got {v}")
+                vals[f] = v
+            object.__setattr__(self, name, vals)
+        for name, lo, hi in (("thumb_ip_mcp_ratio", 0.0, 2.0), ("thumb_mcp_share", 0.0, 1.0)):
+            v = _vec([getattr(self, name)], 1, f"coupling.{name}")[0]
+            if not lo <= v <= hi:
+                raise ProfileError(f"coupling.{name}: must be in [{lo}, {hi}], got {v}")
+            object.__setattr__(self, name, v)
+
+    def to_dict(self) -> dict:
+        return {
+            "dip_pip_ratio": dict(self.dip_pip_ratio),
+            "mcp_share": dict(self.mcp_share),
+            "thumb_ip_mcp_ratio": self.thumb_ip_mcp_ratio,
+            "thumb_mcp_share": self.thumb_mcp_share,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Any) -> Coupling:
+        d = _mapping(d, "coupling")
+        known = {"dip_pip_ratio", "mcp_share", "thumb_ip_mcp_ratio", "thumb_mcp_share"}
+        unknown = set(d) - known
+        if unknown:
+            raise ProfileError(f"coupling: unknown field(s) {sorted(unknown)}")
+        return cls(**{k: d[k] for k in known if k in d})
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+@dataclass(frozen=True)
+class CalibrationProfile:
+    """A person's calibration profile (DESIGN.md section 5): geometry + six IMU mounts.
+
+    Build one with :meth:`default`, :meth:`load`, :meth:`from_dict` or directly::
+
+        CalibrationProfile("right", HandGeometry(...), [ImuMount(0, "hand"), ...])
+
+    ``imus`` is stored sorted by module index and must hold each of 0..5 exactly once.
+    """
+
+    side: str
+    geometry: HandGeometry
+    imus: tuple[ImuMount, ...]
+    created: str = field(default_factory=_now)
+    coupling: Coupling = field(default_factory=Coupling)
+    quality: Mapping[str, Any] = field(default_factory=dict)
+    subject: str | None = None
+    extras: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "side", _side(self.side))
+        if not isinstance(self.geometry, HandGeometry):
+            raise ProfileError("hand: expected a HandGeometry")
+        imus = list(self.imus)
+        for k, m in enumerate(imus):
+            if not isinstance(m, ImuMount):
+                raise ProfileError(f"imus[{k}]: expected an ImuMount, got {type(m).__name__}")
+        seen: dict[int, int] = {}
+        for k, m in enumerate(imus):
+            if m.index in seen:
+                raise ProfileError(f"imus[{k}].index: duplicate IMU index {m.index}")
+            seen[m.index] = k
+        missing = [i for i in range(N_IMUS) if i not in seen]
+        if missing:
+            raise ProfileError(f"imus: missing IMU index(es) {missing} (need 0..{N_IMUS - 1})")
+        object.__setattr__(self, "imus", tuple(sorted(imus, key=lambda m: m.index)))
+        if not isinstance(self.created, str):
+            raise ProfileError(f"created: expected an ISO 8601 string, got {self.created!r}")
+        if not isinstance(self.coupling, Coupling):
+            raise ProfileError("coupling: expected a Coupling")
+        q = _mapping(self.quality, "quality")
+        for k, v in q.items():
+            if not isinstance(k, str) or not isinstance(v, (int, float, str)):
+                raise ProfileError(f"quality.{k}: expected a number or string, got {v!r}")
+        object.__setattr__(self, "quality", dict(q))
+        if self.subject is not None and not isinstance(self.subject, str):
+            raise ProfileError(f"subject: expected a string, got {self.subject!r}")
+        g = self.geometry
+        sign = 1.0 if self.side == "right" else -1.0
+        if sign * (g.mcp_positions["index"][1] - g.mcp_positions["little"][1]) <= 0.0:
+            raise ProfileError(
+                f"hand.mcp_positions: index MCP must be on the {'+' if sign > 0 else '-'}y "
+                f"side of the little MCP for a {self.side} hand (is the side wrong?)"
+            )
+
+    # -- construction ----------------------------------------------------------------------
+
+    @classmethod
+    def default(cls, side: str = "right") -> CalibrationProfile:
+        """Average adult hand with the default mounts (hand IMU on the back of the hand,
+        finger IMUs on the middle phalanges, thumb IMU on the proximal phalanx), identity
+        ``q_segment_sensor``, zero biases, unit scales."""
+        side = _side(side)
+        return cls(
+            side,
+            HandGeometry.average_adult(side),
+            tuple(ImuMount(i, s) for i, s in enumerate(DEFAULT_SEGMENTS)),
+        )
+
+    @classmethod
+    def from_dict(cls, d: Any) -> CalibrationProfile:
+        """Validate (and migrate older versions of) a parsed JSON document."""
+        d = dict(_mapping(d, "profile"))
+        if d.get("format") != FORMAT:
+            raise ProfileError(f"format: expected {FORMAT!r}, got {d.get('format')!r}")
+        d = migrate(d)
+        for key in ("side", "hand", "imus"):
+            if key not in d:
+                raise ProfileError(f"{key}: missing")
+        imus = d["imus"]
+        if not isinstance(imus, list):
+            raise ProfileError(f"imus: expected a list, got {type(imus).__name__}")
+        known = {
+            "format",
+            "version",
+            "side",
+            "created",
+            "hand",
+            "imus",
+            "coupling",
+            "quality",
+            "subject",
+        }
+        return cls(
+            side=d["side"],
+            geometry=HandGeometry.from_dict(d["hand"]),
+            imus=tuple(ImuMount.from_dict(m, k) for k, m in enumerate(imus)),
+            created=d.get("created", _now()),
+            coupling=Coupling.from_dict(d["coupling"]) if "coupling" in d else Coupling(),
+            quality=d.get("quality", {}),
+            subject=d.get("subject"),
+            extras={k: v for k, v in d.items() if k not in known},
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> CalibrationProfile:
+        """Read and validate a profile JSON file."""
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as e:
+            raise ProfileError(f"{path}: cannot read ({e.strerror or e})") from e
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ProfileError(f"{path}: not valid JSON ({e})") from e
+        try:
+            return cls.from_dict(d)
+        except ProfileError as e:
+            raise ProfileError(f"{path}: {e}") from e
+
+    # -- output ----------------------------------------------------------------------------
+
+    def to_dict(self) -> dict:
+        d: dict[str, Any] = {
+            "format": FORMAT,
+            "version": VERSION,
+            "side": self.side,
+            "created": self.created,
+            "hand": self.geometry.to_dict(),
+            "imus": [m.to_dict() for m in self.imus],
+            "coupling": self.coupling.to_dict(),
+        }
+        if self.quality:
+            d["quality"] = dict(self.quality)
+        if self.subject is not None:
+            d["subject"] = self.subject
+        d.update(self.extras)
+        return d
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2)
+
+    def save(self, path: str | Path) -> None:
+        """Write the profile as JSON (atomically: temp file then rename)."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(self.to_json() + "\n", encoding="utf-8")
+        tmp.replace(path)
+
+    # -- queries ---------------------------------------------------------------------------
+
+    def imu(self, index: int) -> ImuMount:
+        """The mount of IMU module ``index`` (0..5)."""
+        return self.imus[index]
+
+    def sensor_position(self, index: int) -> np.ndarray:
+        """Position (3,) of IMU ``index`` on its segment, metres in the segment frame
+        (the stored value or the documented default)."""
+        m = self.imus[index]
+        if m.position is not None:
+            return np.array(m.position)
+        return default_sensor_position(self.geometry, m.segment)
+
+    def q_segment_sensor(self) -> np.ndarray:
+        """(6, 4) wxyz, S -> segment, in module order."""
+        return np.array([m.q_segment_sensor for m in self.imus])
+
+    def mirrored(self) -> CalibrationProfile:
+        """The same profile for the other hand (y -> -y for positions in H)."""
+        imus = tuple(
+            replace(
+                m,
+                position=None
+                if m.position is None
+                else (m.position[0], -m.position[1], m.position[2]),
+            )
+            for m in self.imus
+        )
+        return replace(
+            self,
+            side="left" if self.side == "right" else "right",
+            geometry=self.geometry.mirrored(),
+            imus=imus,
+        )
+
+
+def default_sensor_position(geometry: HandGeometry, segment: str) -> np.ndarray:
+    """Default sensor position (3,) on ``segment``, metres in the segment frame."""
+    if segment == "hand":
+        return np.array(
+            [0.5 * geometry.mcp_positions["middle"][0], 0.0, DEFAULT_HAND_SENSOR_HEIGHT]
+        )
+    return np.array([0.5 * geometry.bone_length(segment), 0.0, DEFAULT_SENSOR_HEIGHT])
+
+
+# ------------------------------------------------------------------------------------------
+# versions and migration
+
+#: ``MIGRATIONS[v]`` turns a version-``v`` document into a version ``v + 1`` one. Version 1
+#: is the first, so it is empty; add ``MIGRATIONS[1] = _v1_to_v2`` when version 2 arrives.
+MIGRATIONS: dict[int, Callable[[dict], dict]] = {}
+
+
+def migrate(d: dict) -> dict:
+    """Bring a parsed profile document up to :data:`VERSION` (or refuse it)."""
+    v = d.get("version")
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ProfileError(f"version: expected an integer, got {v!r}")
+    if v > VERSION:
+        raise ProfileError(
+            f"version: profile version {v} is newer than this oolglove understands "
+            f"(up to {VERSION}); upgrade oolglove to read it"
+        )
+    if v < 1:
+        raise ProfileError(f"version: must be >= 1, got {v}")
+    while v < VERSION:
+        if v not in MIGRATIONS:
+            raise ProfileError(f"version: no migration from version {v}")
+        d = MIGRATIONS[v](d)
+        v += 1
+        d["version"] = v
+    return d
+
+
+# ------------------------------------------------------------------------------------------
+# helpers
+
+
+def _side(side: Any) -> str:
+    if side not in SIDES:
+        raise ProfileError(f"side: expected 'right' or 'left', got {side!r}")
+    return side
+
+
+def _mapping(x: Any, name: str) -> Mapping:
+    if not isinstance(x, Mapping):
+        raise ProfileError(f"{name}: expected an object, got {type(x).__name__}")
+    return x
+
+
+def _require_keys(m: Any, keys: tuple[str, ...], name: str) -> tuple[str, ...]:
+    m = _mapping(m, name)
+    missing = [k for k in keys if k not in m]
+    if missing:
+        raise ProfileError(f"{name}: missing {', '.join(missing)}")
+    unknown = [k for k in m if k not in keys]
+    if unknown:
+        raise ProfileError(f"{name}: unknown key(s) {', '.join(map(str, unknown))}")
+    return keys
+
+
+def _split_segment(segment: str) -> tuple[str, str]:
+    if segment not in SEGMENT_NAMES or segment == "hand":
+        raise ProfileError(f"segment: unknown bone segment {segment!r}")
+    chain, bone = segment.split("_", 1)
+    return chain, bone

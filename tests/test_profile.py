@@ -1,0 +1,209 @@
+"""CalibrationProfile: JSON format of DESIGN.md section 5, validation, round trip."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pytest
+
+from oolglove.profile import (
+    MIGRATIONS,
+    CalibrationProfile,
+    Coupling,
+    HandGeometry,
+    ImuMount,
+    ProfileError,
+    migrate,
+)
+
+MINIMAL = {
+    "format": "oolglove.profile",
+    "version": 1,
+    "side": "right",
+    "created": "2026-12-14T10:00:00Z",
+    "hand": {
+        "mcp_positions": {
+            "index": [0.09, 0.023, 0.0],
+            "middle": [0.094, 0.0, 0.0],
+            "ring": [0.088, -0.02, 0.0],
+            "little": [0.079, -0.037, 0.0],
+        },
+        "thumb_cmc": [0.03, 0.035, -0.01],
+        "bone_lengths": {
+            "thumb": [0.045, 0.031, 0.026],
+            "index": [0.04, 0.024, 0.02],
+            "middle": [0.045, 0.027, 0.021],
+            "ring": [0.042, 0.026, 0.02],
+            "little": [0.033, 0.02, 0.018],
+        },
+    },
+    "imus": [
+        {
+            "index": i,
+            "segment": s,
+            "q_segment_sensor": [1, 0, 0, 0],
+            "gyro_bias": [0.001, 0, 0],
+            "accel_bias": [0, 0.02, 0],
+            "accel_scale": [1.0, 1.001, 0.999],
+        }
+        for i, s in enumerate(
+            [
+                "hand",
+                "thumb_proximal",
+                "index_middle",
+                "middle_middle",
+                "ring_middle",
+                "little_middle",
+            ]
+        )
+    ],
+}
+
+
+def test_minimal_design_file_loads(tmp_path):
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(MINIMAL))
+    p = CalibrationProfile.load(path)
+    assert p.side == "right"
+    assert p.imu(2).segment == "index_middle"
+    assert p.geometry.bone_length("middle_distal") == 0.021
+    assert p.coupling == Coupling()
+    np.testing.assert_allclose(p.sensor_position(2), [0.012, 0.0, 0.007])
+    np.testing.assert_allclose(p.sensor_position(0), [0.047, 0.0, 0.015])
+
+
+def test_round_trip(tmp_path):
+    p = CalibrationProfile.from_dict(MINIMAL)
+    p2 = CalibrationProfile.from_dict(json.loads(p.to_json()))
+    assert p2 == p
+    path = tmp_path / "x.json"
+    p.save(path)
+    assert CalibrationProfile.load(path) == p
+    for side in ("right", "left"):
+        d = CalibrationProfile.default(side)
+        d.save(path)
+        assert CalibrationProfile.load(path) == d
+
+
+def test_optional_fields_round_trip():
+    d = copy.deepcopy(MINIMAL)
+    d["imus"][3]["position"] = [0.01, 0.001, 0.008]
+    d["coupling"] = {"dip_pip_ratio": {"index": 0.6, "middle": 0.7, "ring": 0.65, "little": 0.5}}
+    d["quality"] = {"rms_rad": 0.02, "note": "ok"}
+    d["subject"] = "alice"
+    d["x_vendor"] = {"a": 1}
+    p = CalibrationProfile.from_dict(d)
+    assert p.coupling.dip_pip_ratio["little"] == 0.5
+    assert p.coupling.mcp_share["index"] == 0.5
+    np.testing.assert_allclose(p.sensor_position(3), [0.01, 0.001, 0.008])
+    out = p.to_dict()
+    assert out["x_vendor"] == {"a": 1} and out["subject"] == "alice"
+    assert CalibrationProfile.from_dict(out) == p
+
+
+def test_default_left_mirrors_right():
+    r, lft = CalibrationProfile.default("right"), CalibrationProfile.default("left")
+    for f in ("index", "middle", "ring", "little"):
+        x, y, z = r.geometry.mcp_positions[f]
+        assert lft.geometry.mcp_positions[f] == (x, -y, z)
+    assert lft.geometry.thumb_cmc[1] == -r.geometry.thumb_cmc[1] < 0
+    assert [m.segment for m in r.imus] == [
+        "hand",
+        "thumb_proximal",
+        "index_middle",
+        "middle_middle",
+        "ring_middle",
+        "little_middle",
+    ]
+    assert r.mirrored().geometry == lft.geometry
+
+
+def test_built_in_code():
+    g = HandGeometry.average_adult("right")
+    mounts = [
+        ImuMount(i, s)
+        for i, s in enumerate(
+            [
+                "hand",
+                "thumb_distal",
+                "index_proximal",
+                "middle_middle",
+                "ring_distal",
+                "little_middle",
+            ]
+        )
+    ]
+    p = CalibrationProfile("right", g, mounts[::-1])
+    assert [m.index for m in p.imus] == list(range(6))
+    assert CalibrationProfile.from_dict(p.to_dict()) == p
+
+
+def _bad(mutate):
+    d = copy.deepcopy(MINIMAL)
+    mutate(d)
+    return d
+
+
+@pytest.mark.parametrize(
+    ("mutate", "needle"),
+    [
+        (lambda d: d.update(version=2), "newer"),
+        (lambda d: d.update(version="1"), "version"),
+        (lambda d: d.update(format="x"), "format"),
+        (lambda d: d.update(side="middle"), "side"),
+        (lambda d: d.pop("imus"), "imus"),
+        (lambda d: d["imus"].pop(4), "missing IMU index"),
+        (lambda d: d["imus"][1].update(index=0), "duplicate"),
+        (lambda d: d["imus"][1].update(index=7), "imus[].index"),
+        (lambda d: d["imus"][2].update(segment="index_tip"), "imus[2].segment"),
+        (lambda d: d["imus"][2].update(q_segment_sensor=[1, 1, 0, 0]), "unit quaternion"),
+        (lambda d: d["imus"][2].update(q_segment_sensor=[1, 0, 0]), "imus[2].q_segment_sensor"),
+        (lambda d: d["imus"][2].update(gyro_bias="zero"), "imus[2].gyro_bias"),
+        (lambda d: d["imus"][2].update(accel_bias=[0, None, 0]), "imus[2].accel_bias[1]"),
+        (lambda d: d["imus"][2].update(accel_scale=[1, 1, -1]), "imus[2].accel_scale[2]"),
+        (
+            lambda d: d["hand"]["bone_lengths"]["ring"].__setitem__(1, -0.01),
+            "hand.bone_lengths.ring[1]",
+        ),
+        (lambda d: d["hand"]["bone_lengths"].pop("little"), "hand.bone_lengths"),
+        (
+            lambda d: d["hand"]["mcp_positions"].update(middle=[0.09, 0.02, 0]),
+            "hand.mcp_positions.middle",
+        ),
+        (lambda d: d["hand"].update(thumb_cmc=[0, 0]), "hand.thumb_cmc"),
+        (lambda d: d["hand"]["mcp_positions"].update(thumb=[0, 0, 0]), "hand.mcp_positions"),
+        (lambda d: d.update(side="left"), "side of the little MCP"),
+        (lambda d: d.update(coupling={"dip_pip_ratio": 0.6}), "coupling.dip_pip_ratio"),
+        (lambda d: d["imus"][0].update(position=[0, 0]), "imus[0].position"),
+    ],
+)
+def test_errors_name_the_field(mutate, needle):
+    with pytest.raises(ProfileError) as e:
+        CalibrationProfile.from_dict(_bad(mutate))
+    assert needle in str(e.value)
+    assert isinstance(e.value, ValueError)
+
+
+def test_load_errors(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(ProfileError, match="not valid JSON"):
+        CalibrationProfile.load(bad)
+    with pytest.raises(ProfileError, match="cannot read"):
+        CalibrationProfile.load(tmp_path / "missing.json")
+    bad.write_text("[1, 2]")
+    with pytest.raises(ProfileError, match="expected an object"):
+        CalibrationProfile.load(bad)
+
+
+def test_migration_hook(monkeypatch):
+    import oolglove.profile as prof
+
+    monkeypatch.setattr(prof, "VERSION", 2)
+    monkeypatch.setitem(MIGRATIONS, 1, lambda d: {**d, "migrated": True})
+    out = migrate({"version": 1})
+    assert out == {"version": 2, "migrated": True}
+    with pytest.raises(ProfileError, match="newer"):
+        migrate({"version": 3})
