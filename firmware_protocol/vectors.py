@@ -293,12 +293,12 @@ def _negative(spec: ProtocolSpec) -> list[dict]:
 
 def _flip(frame: bytes, index: int) -> bytes:
     """``frame`` with bit 0 of raw byte ``index`` flipped (re-stuffed, so COBS stays valid)."""
-    raw = bytearray(_ref_cobs_decode(frame[:-1]))
+    raw = bytearray(ref_cobs_decode(frame[:-1]))
     raw[index] ^= 1
     return ref_cobs_encode(bytes(raw)) + b"\x00"
 
 
-def _ref_cobs_decode(data: bytes) -> bytes:
+def ref_cobs_decode(data: bytes) -> bytes:
     out, i = bytearray(), 0
     while i < len(data):
         code = data[i]
