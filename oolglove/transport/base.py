@@ -1,25 +1,71 @@
 """The transport interface: a glove opened from a URL, with reconnect and health states.
 
-A concrete transport (serial, CAN, sim, replay) implements four hooks:
+A concrete transport (serial, CAN, sim, replay) subclasses `Transport` and implements four
+hooks; they are only ever called from one thread at a time (the I/O thread, or the caller's
+thread when ``threaded=False``), except ``_write_message`` which is serialised by a lock:
 
 - ``_connect()``: open the link; raise `LinkLost` if the device is not there (yet).
+  The base resets ``self.decoder``'s sequence history after every successful connect.
 - ``_disconnect()``: close the link; must not raise.
 - ``_read_messages(timeout_s) -> list[tuple[Message, bytes]]``: wait up to ``timeout_s``
   seconds for input and return the decoded messages with the raw bytes that carried each
   (serial: the COBS frame; CAN: the CAN frames' data); raise `LinkLost` when the device
-  disappears.
-- ``_write_message(message)``: send a host->device command; raise `LinkLost` on failure.
+  disappears, `EndOfStream` when a finite source (a replay file) is exhausted.
+- ``_write_message(message)``: send a host->device command (``message.seq`` is already the
+  host's command counter); raise `LinkLost` on failure.
 
-The base class does the rest the same way for every link: reconnect with exponential
-backoff (0.5 s doubling to 10 s), health states, host timestamps and counters.
+Optional: set ``self.decoder`` to the `firmware_protocol.StreamDecoder` (or any object with
+``counters`` and ``reset_sequence()``) so its counters show up in `stats`; set the class
+attribute ``answers_commands = False`` for sources that cannot answer (replay).
+
+The base does the rest the same way for every link:
+
+- a reader thread (default ``threaded=True``) that drains the link continuously, so the OS
+  buffer never overflows while the caller is busy; messages wait in a bounded queue
+  (``queue_size``, default 8192, about 8 s at 1 kHz; overflow drops the oldest and counts
+  ``stats.host_dropped``). ``threaded=False`` pumps the link inside `recv` instead
+  (deterministic, for tests and single-threaded tools).
+- reconnect with exponential backoff (0.5 s doubling to 10 s) when the link is lost; after
+  a reconnect the decoder's sequence history is reset, ``get_info`` is sent, and
+  ``set_rate``/``start_stream`` are re-sent if the caller had asked for them. A stream that
+  stalls (no sample for ``stall_s``, e.g. after a device reboot) gets ``start_stream`` again.
+- time-sync pings every ``ping_interval_s`` (0.5 s) feeding a TimeSync; every delivered
+  `ImuSample` carries its unwrapped device time (us) and that instant on the host clock.
+- health states (`Health`) and counters (`TransportStats`).
 """
 
 from __future__ import annotations
 
+import collections
+import contextlib
+import dataclasses
 import enum
+import threading
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
-from firmware_protocol import Message
+from firmware_protocol import (
+    Ack,
+    DeviceInfo,
+    DeviceStatus,
+    GetInfo,
+    Identify,
+    ImuSample,
+    Message,
+    ModuleStatus,
+    Ping,
+    Pong,
+    SensorRanges,
+    SetRate,
+    StartStream,
+    StopStream,
+)
+from oolglove.transport.clock import make_time_sync
+
+N_MODULES = 6
+RATE_MIN_HZ = 50
+RATE_MAX_HZ = 1000
 
 
 class TransportError(RuntimeError):
@@ -34,14 +80,31 @@ class BadUrl(TransportError, ValueError):
     """A transport URL that cannot be opened as written."""
 
 
+class CommandTimeout(TransportError):
+    """A command got no ack (or a ping no pong) in time."""
+
+
+class CommandRejected(TransportError):
+    """The device answered a command with an ack whose result is not ok."""
+
+    def __init__(self, message: str, ack: Ack) -> None:
+        super().__init__(message)
+        self.ack = ack
+
+
+class EndOfStream(TransportError):
+    """A finite source (replay file) has no more data; raised by ``_read_messages``."""
+
+
 class Health(enum.Enum):
     """Device health as seen from the host."""
 
-    CONNECTING = "connecting"  # no link yet, or re-trying after a loss
+    CONNECTING = "connecting"  # no link yet, or linked and waiting for the first sample
+    IDLE = "idle"  # link up, stream not requested (device_status only)
     STREAMING = "streaming"  # samples arriving cleanly
-    DEGRADED = "degraded"  # samples arriving with drops or CRC errors in the last second
+    DEGRADED = "degraded"  # drops or bad frames in the last second, or the stream stalled
     DISCONNECTED = "disconnected"  # link lost, waiting for the backoff to retry
-    CLOSED = "closed"  # closed by the user
+    CLOSED = "closed"  # closed by the user, or a finite source ended
 
 
 @dataclass(frozen=True)
@@ -51,11 +114,17 @@ class Received:
     message: the decoded message (SI accessors on the message itself).
     host_time: host clock (time.monotonic(), seconds) when the bytes were read.
     raw: the bytes that carried it on the link, for recording.
+    device_time_us: for ImuSample and Pong, the device clock unwrapped past its u32 wrap
+        (microseconds, restarts after a device reboot); None for other messages.
+    sample_host_time: for ImuSample, the sample instant on the host clock (seconds, same
+        clock as host_time) from time sync; None for other messages.
     """
 
     message: Message
     host_time: float
     raw: bytes
+    device_time_us: int | None = None
+    sample_host_time: float | None = None
 
 
 @dataclass
@@ -72,3 +141,605 @@ class Backoff:
     def next_delay(self) -> float:
         self._next = self.initial_s if self._next == 0.0 else min(self._next * 2, self.max_s)
         return self._next
+
+
+@dataclass(frozen=True)
+class TransportStats:
+    """A snapshot of what a transport has seen. Rates in Hz over the last ``window_s``."""
+
+    health: Health
+    window_s: float  # seconds the rates are measured over
+    sample_rate_hz: float  # imu_sample frames per second
+    module_rate_hz: tuple[float, ...]  # per module (0 hand .. 5 little): present, not stale
+    samples: int  # imu_sample frames delivered since open
+    messages: int  # all messages delivered since open
+    frames_lost: int  # gaps in the device's sequence counter (drops on the link)
+    duplicates: int
+    out_of_order: int
+    crc_errors: int
+    framing_errors: int
+    other_errors: int  # version, unknown type, length, enum-field errors
+    resyncs: int  # device restarted its frame counter
+    host_dropped: int  # delivered messages discarded because the caller did not keep up
+    reconnects: int  # successful re-connections after a lost link
+    link_losses: int
+    offset_s: float | None  # host clock minus device clock, seconds
+    drift_ppm: float | None  # device clock rate error, parts per million
+    rtt_s: float | None  # ping round trip, seconds
+    latency_s: float | None  # mean (host arrival - sample instant) over the window, seconds
+    reboots: int  # device reboots seen by time sync / uptime
+
+    @property
+    def drops(self) -> int:
+        return self.frames_lost + self.host_dropped
+
+    def as_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["health"] = self.health.value
+        return d
+
+
+class Transport:
+    """A glove link: open, receive `Received` messages, send commands, reconnect on loss.
+
+    Options (all transports):
+        threaded: run a reader thread (default True); False pumps the link inside `recv`.
+        ping_interval_s: time-sync ping period, seconds (default 0.5; 0 disables).
+        reconnect: re-open a lost link with backoff (default True); False -> `recv` raises
+            LinkLost after the loss.
+        backoff: `Backoff` (default 0.5 s doubling to 10 s).
+        queue_size: messages buffered for the caller (default 8192).
+        stall_s: with the stream requested, re-send start_stream after this long without a
+            sample (seconds, default 1.0).
+        clock: host clock, seconds (default time.monotonic; injectable for tests).
+    """
+
+    scheme = "?"
+    answers_commands = True  # False for sources that cannot reply (replay)
+    RATE_WINDOW_S = 1.0
+    ERROR_HOLD_S = 1.0  # DEGRADED for this long after a drop or bad frame
+    POLL_S = 0.05  # longest single wait inside the I/O loop
+
+    def __init__(
+        self,
+        *,
+        url: str = "",
+        threaded: bool = True,
+        ping_interval_s: float = 0.5,
+        reconnect: bool = True,
+        backoff: Backoff | None = None,
+        queue_size: int = 8192,
+        stall_s: float = 1.0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.url = url
+        self.threaded = threaded
+        self.ping_interval_s = ping_interval_s
+        self.reconnect = reconnect
+        self.backoff = backoff or Backoff()
+        self.stall_s = stall_s
+        self.clock = clock
+        self.decoder = getattr(self, "decoder", None)
+        self.time_sync = make_time_sync()
+        self.device_info: DeviceInfo | None = None
+        self.device_status: DeviceStatus | None = None
+        self._cond = threading.Condition()
+        self._write_lock = threading.Lock()
+        self._queue: collections.deque[Received] = collections.deque(maxlen=queue_size)
+        self._health = Health.CONNECTING
+        self._linked = False
+        self._opened = False
+        self._closing = False
+        self._ended = False
+        self._fatal: BaseException | None = None
+        self._thread: threading.Thread | None = None
+        self._retry_at = 0.0
+        self._write_failed = False
+        self._tx_seq = 0
+        self._ping_token = 0
+        self._pings: dict[int, float] = {}
+        self._next_ping = 0.0
+        self._acks: dict[tuple[int, int], Ack] = {}
+        self._pongs: dict[int, tuple[Pong, float]] = {}
+        self._want_stream = False
+        self._want_rate: int | None = None
+        self._last_sample_t: float | None = None
+        self._last_start_t = 0.0
+        self._last_error_t = -1e9
+        self._error_total = 0
+        self._window: collections.deque[tuple[float, int, float | None]] = collections.deque()
+        self._samples = 0
+        self._messages = 0
+        self._host_dropped = 0
+        self._reconnects = 0
+        self._link_losses = 0
+        self._ever_linked = False
+        self._uptime_reboots = 0
+        self._on_state: list[Callable[[Health], None]] = []
+
+    # ------------------------------------------------------------------ hooks
+
+    def _connect(self) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _disconnect(self) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _read_messages(self, timeout_s: float) -> list[tuple[Message, bytes]]:  # pragma: no cover
+        raise NotImplementedError
+
+    def _write_message(self, message: Message) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _extra_stats(self) -> dict:
+        """Transport-specific counters for `describe` (optional)."""
+        return {}
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def open(self) -> Transport:
+        """Connect (trying once now; later tries follow the backoff) and start reading."""
+        if self._opened:
+            return self
+        self._opened = True
+        self._try_connect()
+        if not self._linked and not self.reconnect:
+            err = self._fatal or LinkLost(f"{self.url or self.scheme}: cannot connect")
+            self._opened = False
+            raise err
+        if self.threaded:
+            self._thread = threading.Thread(
+                target=self._run, name=f"oolglove-{self.scheme}", daemon=True
+            )
+            self._thread.start()
+        return self
+
+    def close(self) -> None:
+        """Stop reading, close the link. Safe to call twice."""
+        if self._closing:
+            return
+        self._closing = True
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        if self._linked:
+            self._linked = False
+            self._disconnect()
+        self._set_health(Health.CLOSED)
+        with self._cond:
+            self._cond.notify_all()
+
+    def __enter__(self) -> Transport:
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def health(self) -> Health:
+        return self._health
+
+    @property
+    def connected(self) -> bool:
+        return self._linked
+
+    @property
+    def ranges(self) -> SensorRanges:
+        """Full-scale ranges from the last device_info (defaults before one arrives)."""
+        if self.device_info is None or not self.device_info.accel_range_g:
+            return SensorRanges()
+        return SensorRanges.from_device_info(self.device_info)
+
+    def on_health(self, callback: Callable[[Health], None]) -> None:
+        """Call ``callback(new_health)`` on every health change (from the I/O thread)."""
+        self._on_state.append(callback)
+
+    # ------------------------------------------------------------------ receiving
+
+    def recv(self, timeout_s: float | None = 1.0) -> Received | None:
+        """The next message, or None after ``timeout_s`` seconds (None: wait forever).
+
+        Raises LinkLost when the link is lost with ``reconnect=False``; returns None at once
+        once the transport is closed or a finite source has ended and been drained.
+        """
+        deadline = None if timeout_s is None else self.clock() + timeout_s
+        while True:
+            with self._cond:
+                if self._queue:
+                    return self._queue.popleft()
+                if self._fatal is not None:
+                    raise self._fatal
+                if self._closing or self._ended:
+                    return None
+                remaining = None if deadline is None else deadline - self.clock()
+                if remaining is not None and remaining <= 0:
+                    return None
+                if self.threaded:
+                    self._cond.wait(self.POLL_S if remaining is None else min(remaining, 0.1))
+                    continue
+            self._pump(self.POLL_S if remaining is None else min(remaining, self.POLL_S))
+
+    def __iter__(self) -> Iterator[Received]:
+        """Every message until the transport is closed or a finite source ends."""
+        while True:
+            r = self.recv(timeout_s=0.2)
+            if r is not None:
+                yield r
+            elif self._closing or self._ended:
+                return
+
+    def samples(self) -> Iterator[Received]:
+        """Only the ImuSample messages of `__iter__`."""
+        for r in self:
+            if isinstance(r.message, ImuSample):
+                yield r
+
+    @property
+    def ended(self) -> bool:
+        """True once a finite source is exhausted (its queue may still hold messages)."""
+        return self._ended
+
+    # ------------------------------------------------------------------ sending
+
+    def send(self, message: Message) -> int:
+        """Send a host->device command with the next host seq; returns that seq.
+
+        Raises LinkLost while the link is down (the loss also triggers a reconnect).
+        """
+        if message.DIRECTION != "host_to_device":
+            raise TypeError(f"{message.NAME} is not a host->device command")
+        with self._write_lock:
+            if not self._linked:
+                raise LinkLost(f"{self.url or self.scheme}: not connected ({self._health.value})")
+            seq = self._tx_seq
+            self._tx_seq = (self._tx_seq + 1) & 0xFFFF
+            try:
+                self._write_message(dataclasses.replace(message, seq=seq))
+            except LinkLost:
+                self._request_relink()
+                raise
+        return seq
+
+    def command(self, message: Message, timeout_s: float = 1.0) -> Ack | None:
+        """Send a command and wait for its ack; raise CommandRejected if not ok.
+
+        Returns None at once for sources that cannot answer (replay). Raises
+        CommandTimeout if no ack arrives within ``timeout_s`` seconds.
+        """
+        seq = self.send(message)
+        if not self.answers_commands:
+            return None
+        key = (message.MSG_TYPE, seq)
+        ack = self._wait(lambda: self._acks.pop(key, None), timeout_s)
+        if ack is None:
+            raise CommandTimeout(f"{message.NAME} (seq {seq}): no ack within {timeout_s} s")
+        if ack.result != 0:
+            from firmware_protocol import Result
+
+            raise CommandRejected(f"{message.NAME}: device answered {Result(ack.result).name}", ack)
+        return ack
+
+    def start_stream(self, timeout_s: float = 1.0) -> Ack | None:
+        """Ask for imu_sample frames (also re-sent after every reconnect)."""
+        self._want_stream = True
+        self._last_start_t = self.clock()
+        return self.command(StartStream(), timeout_s)
+
+    def stop_stream(self, timeout_s: float = 1.0) -> Ack | None:
+        self._want_stream = False
+        return self.command(StopStream(), timeout_s)
+
+    def set_rate(self, hz: int, timeout_s: float = 1.0) -> Ack | None:
+        """Change the sample rate (50..1000 Hz; the device rejects others: CommandRejected)."""
+        ack = self.command(SetRate(rate_hz=int(hz)), timeout_s)
+        self._want_rate = int(hz)
+        return ack
+
+    def identify(self, ms: int = 2000, timeout_s: float = 1.0) -> Ack | None:
+        """Blink the glove's LED for ``ms`` milliseconds."""
+        return self.command(Identify(duration_ms=int(ms)), timeout_s)
+
+    def request_info(self, timeout_s: float = 1.0) -> DeviceInfo | None:
+        """Ask for device_info and wait for it; returns it (also kept in `device_info`)."""
+        before = self.device_info
+        self.command(GetInfo(), timeout_s)
+        if not self.answers_commands:
+            return self.device_info
+        info = self._wait(
+            lambda: self.device_info if self.device_info is not before else None, timeout_s
+        )
+        return info if info is not None else self.device_info
+
+    def ping(self, timeout_s: float = 1.0) -> float:
+        """One time-sync round trip now; returns the round-trip time in seconds."""
+        token = self._send_ping()
+        if not self.answers_commands:
+            raise CommandTimeout(f"{self.scheme}: this source does not answer pings")
+        got = self._wait(lambda: self._pongs.pop(token, None), timeout_s)
+        if got is None:
+            raise CommandTimeout(f"ping {token}: no pong within {timeout_s} s")
+        return got[1]
+
+    # ------------------------------------------------------------------ statistics
+
+    @property
+    def stats(self) -> TransportStats:
+        now = self.clock()
+        with self._cond:
+            self._trim_window(now)
+            window = list(self._window)
+        span = self.RATE_WINDOW_S
+        per_module = [0] * N_MODULES
+        lat = [x[2] for x in window if x[2] is not None]
+        for _, mask, _ in window:
+            for i in range(N_MODULES):
+                if mask >> i & 1:
+                    per_module[i] += 1
+        c = self.decoder.counters if self.decoder is not None else None
+        ts = self.time_sync
+
+        def g(name: str) -> int:
+            return int(getattr(c, name, 0)) if c is not None else 0
+
+        return TransportStats(
+            health=self._health,
+            window_s=span,
+            sample_rate_hz=len(window) / span,
+            module_rate_hz=tuple(n / span for n in per_module),
+            samples=self._samples,
+            messages=self._messages,
+            frames_lost=g("frames_lost"),
+            duplicates=g("duplicates"),
+            out_of_order=g("out_of_order"),
+            crc_errors=g("crc_errors"),
+            framing_errors=g("framing_errors"),
+            other_errors=g("version_errors")
+            + g("unknown_type")
+            + g("length_errors")
+            + g("field_errors"),
+            resyncs=g("resyncs"),
+            host_dropped=self._host_dropped,
+            reconnects=self._reconnects,
+            link_losses=self._link_losses,
+            offset_s=getattr(ts, "offset_s", None),
+            drift_ppm=getattr(ts, "drift_ppm", None),
+            rtt_s=getattr(ts, "rtt_s", None),
+            latency_s=sum(lat) / len(lat) if lat else None,
+            reboots=max(int(getattr(ts, "reboots", 0) or 0), self._uptime_reboots),
+        )
+
+    # ------------------------------------------------------------------ the I/O loop
+
+    def _run(self) -> None:
+        while not self._closing and not self._ended and self._fatal is None:
+            try:
+                self._pump(self.POLL_S)
+            except Exception as exc:  # a bug in a hook: surface it to the caller
+                with self._cond:
+                    self._fatal = TransportError(f"{self.scheme} reader failed: {exc!r}")
+                    self._fatal.__cause__ = exc
+                    self._cond.notify_all()
+                return
+
+    def _pump(self, timeout_s: float) -> None:
+        """One step: (re)connect when due, else read, deliver, ping, watch health."""
+        if self._closing or self._ended:
+            return
+        now = self.clock()
+        if not self._linked:
+            if self._fatal is not None:
+                return
+            if now < self._retry_at:
+                time.sleep(max(0.0, min(timeout_s, self._retry_at - now)))
+                return
+            self._try_connect()
+            return
+        if self._write_failed:
+            self._write_failed = False
+            self._lose_link(LinkLost("write to the device failed"))
+            return
+        if self.ping_interval_s > 0 and now >= self._next_ping and self.answers_commands:
+            self._next_ping = now + self.ping_interval_s
+            try:
+                self._send_ping()
+            except LinkLost:
+                return
+        self._watch_stream(now)
+        wait = timeout_s
+        if self.ping_interval_s > 0:
+            wait = max(0.0, min(wait, self._next_ping - now))
+        try:
+            items = self._read_messages(wait)
+        except LinkLost as exc:
+            self._lose_link(exc)
+            return
+        except EndOfStream:
+            with self._cond:
+                self._ended = True
+                self._cond.notify_all()
+            self._set_health(Health.CLOSED)
+            return
+        t = self.clock()
+        if items:
+            self._deliver(items, t)
+        self._update_health(t)
+
+    def _try_connect(self) -> None:
+        self._set_health(Health.CONNECTING)
+        try:
+            self._connect()
+        except LinkLost as exc:
+            self._schedule_retry(exc)
+            return
+        except BadUrl as exc:
+            self._fatal = exc
+            self._set_health(Health.CLOSED)
+            return
+        self._linked = True
+        self._write_failed = False
+        if self._ever_linked:
+            self._reconnects += 1
+        self._ever_linked = True
+        self.backoff.reset()
+        if self.decoder is not None:
+            self.decoder.reset_sequence()
+        self._pings.clear()
+        self._last_sample_t = None
+        self._next_ping = self.clock()
+        self._after_connect()
+
+    def _after_connect(self) -> None:
+        """Bring a (re)connected device back to the state the caller asked for."""
+        if not self.answers_commands:
+            self._set_health(Health.CONNECTING)
+            return
+        try:
+            self.send(GetInfo())
+            if self._want_rate is not None:
+                self.send(SetRate(rate_hz=self._want_rate))
+            if self._want_stream:
+                self._last_start_t = self.clock()
+                self.send(StartStream())
+        except LinkLost:
+            return
+        self._set_health(Health.CONNECTING if self._want_stream else Health.IDLE)
+
+    def _schedule_retry(self, exc: BaseException) -> None:
+        if not self.reconnect:
+            self._fatal = exc if isinstance(exc, TransportError) else LinkLost(str(exc))
+            self._set_health(Health.DISCONNECTED)
+            with self._cond:
+                self._cond.notify_all()
+            return
+        self._retry_at = self.clock() + self.backoff.next_delay()
+        self._set_health(Health.DISCONNECTED if self._ever_linked else Health.CONNECTING)
+
+    def _lose_link(self, exc: BaseException) -> None:
+        if not self._linked:
+            return
+        self._linked = False
+        self._link_losses += 1
+        self._disconnect()
+        self._schedule_retry(exc)
+
+    def _request_relink(self) -> None:
+        """A write failed: the I/O loop drops the link at its next step and reconnects."""
+        self._write_failed = True
+
+    def _send_ping(self) -> int:
+        self._ping_token = (self._ping_token + 1) & 0xFFFFFFFF
+        token = self._ping_token
+        self._pings[token] = self.clock()
+        if len(self._pings) > 64:  # forget pings that were never answered
+            for k in sorted(self._pings)[:-32]:
+                del self._pings[k]
+        self.send(Ping(token=token))
+        return token
+
+    def _watch_stream(self, now: float) -> None:
+        if not self._want_stream or not self.answers_commands:
+            return
+        last = self._last_sample_t
+        quiet = now - (last if last is not None else self._last_start_t)
+        if quiet > self.stall_s and now - self._last_start_t > self.stall_s:
+            self._last_start_t = now
+            with contextlib.suppress(LinkLost):
+                self.send(StartStream())
+
+    def _deliver(self, items: list[tuple[Message, bytes]], t: float) -> None:
+        ts = self.time_sync
+        out = []
+        for msg, raw in items:
+            dev_us = None
+            sample_t = None
+            if isinstance(msg, ImuSample):
+                ts.add_sample_arrival(t, msg.timestamp_us)
+                dev_us = ts.unwrap(msg.timestamp_us)
+                sample_t = ts.to_host(msg.timestamp_us)
+                mask = 0
+                for i, s in enumerate(msg.status):
+                    if s & ModuleStatus.PRESENT and not s & ModuleStatus.STALE:
+                        mask |= 1 << i
+                self._window.append((t, mask, t - sample_t))
+                self._samples += 1
+                self._last_sample_t = t
+            elif isinstance(msg, Pong):
+                sent = self._pings.pop(msg.token, None)
+                dev_us = ts.unwrap(msg.device_time_us)
+                if sent is not None:
+                    ts.add_ping(sent, t, msg.device_time_us)
+                    self._pongs[msg.token] = (msg, t - sent)
+                    if len(self._pongs) > 16:
+                        self._pongs.pop(next(iter(self._pongs)))
+            elif isinstance(msg, Ack):
+                self._acks[(msg.command_type, msg.command_seq)] = msg
+                if len(self._acks) > 64:
+                    self._acks.pop(next(iter(self._acks)))
+            elif isinstance(msg, DeviceInfo):
+                self.device_info = msg
+            elif isinstance(msg, DeviceStatus):
+                prev = self.device_status
+                if prev is not None and msg.uptime_ms < prev.uptime_ms:
+                    self._uptime_reboots += 1
+                    self._last_start_t = -1e9  # restart the stream at once if wanted
+                self.device_status = msg
+            out.append(Received(msg, t, raw, dev_us, sample_t))
+        with self._cond:
+            for r in out:
+                if len(self._queue) == self._queue.maxlen:
+                    self._host_dropped += 1
+                self._queue.append(r)
+            self._messages += len(out)
+            self._cond.notify_all()
+
+    def _trim_window(self, now: float) -> None:
+        w = self._window
+        edge = now - self.RATE_WINDOW_S
+        while w and w[0][0] < edge:
+            w.popleft()
+
+    def _update_health(self, now: float) -> None:
+        c = self.decoder.counters if self.decoder is not None else None
+        if c is not None:
+            total = c.frames_lost + c.bad_frames + c.duplicates + c.out_of_order
+            total += self._host_dropped
+            if total != self._error_total:
+                self._error_total = total
+                self._last_error_t = now
+        with self._cond:
+            self._trim_window(now)
+        last = self._last_sample_t
+        if last is None or now - last > self.stall_s:
+            if self._want_stream:
+                new = Health.CONNECTING if last is None else Health.DEGRADED
+            else:
+                new = Health.IDLE if self.answers_commands else Health.CONNECTING
+        elif now - self._last_error_t < self.ERROR_HOLD_S:
+            new = Health.DEGRADED
+        else:
+            new = Health.STREAMING
+        self._set_health(new)
+
+    def _set_health(self, new: Health) -> None:
+        if self._health is Health.CLOSED or new is self._health:
+            return
+        self._health = new
+        for cb in list(self._on_state):
+            with contextlib.suppress(Exception):  # a callback must not stop the I/O loop
+                cb(new)
+
+    def _wait(self, get: Callable[[], object], timeout_s: float):
+        """Wait until ``get()`` returns non-None (pumping the link when not threaded)."""
+        deadline = self.clock() + timeout_s
+        while True:
+            with self._cond:
+                got = get()
+                if got is not None:
+                    return got
+                remaining = deadline - self.clock()
+                if remaining <= 0 or self._closing or self._fatal is not None:
+                    return None
+                if self.threaded:
+                    self._cond.wait(min(remaining, 0.05))
+                    continue
+            self._pump(min(remaining, self.POLL_S))
