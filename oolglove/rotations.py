@@ -20,10 +20,44 @@ def normalize(q: np.ndarray) -> np.ndarray:
     return np.where(q[..., :1] < 0.0, -q, q)
 
 
+# Small inputs go through one einsum with these structure tensors (numpy's per-call overhead
+# dominates there); large ones through the elementwise formulas (einsum is slower at size).
+_SMALL = 64
+_HAMILTON = np.zeros((4, 4, 4))  # (p * q)_i = sum_jk _HAMILTON[i, j, k] p_j q_k
+for _i, _j, _k, _sgn in (
+    (0, 0, 0, 1), (0, 1, 1, -1), (0, 2, 2, -1), (0, 3, 3, -1),
+    (1, 0, 1, 1), (1, 1, 0, 1), (1, 2, 3, 1), (1, 3, 2, -1),
+    (2, 0, 2, 1), (2, 1, 3, -1), (2, 2, 0, 1), (2, 3, 1, 1),
+    (3, 0, 3, 1), (3, 1, 2, 1), (3, 2, 1, -1), (3, 3, 0, 1),
+):  # fmt: skip
+    _HAMILTON[_i, _j, _k] = _sgn
+_ROT = np.zeros((3, 3, 4, 4))  # R_ij = sum_kl _ROT[i, j, k, l] q_k q_l for unit q
+
+
+def _fill_rot() -> None:
+    w, x, y, z = range(4)
+    terms = {
+        (0, 0): [(w, w, 1), (x, x, 1), (y, y, -1), (z, z, -1)],
+        (1, 1): [(w, w, 1), (x, x, -1), (y, y, 1), (z, z, -1)],
+        (2, 2): [(w, w, 1), (x, x, -1), (y, y, -1), (z, z, 1)],
+        (0, 1): [(x, y, 2), (w, z, -2)], (1, 0): [(x, y, 2), (w, z, 2)],
+        (0, 2): [(x, z, 2), (w, y, 2)], (2, 0): [(x, z, 2), (w, y, -2)],
+        (1, 2): [(y, z, 2), (w, x, -2)], (2, 1): [(y, z, 2), (w, x, 2)],
+    }  # fmt: skip
+    for (i, j), ts in terms.items():
+        for k, m, c in ts:
+            _ROT[i, j, k, m] += c
+
+
+_fill_rot()
+
+
 def multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product ``p * q`` (apply q first, then p): ``q_AC = multiply(q_AB, q_BC)``."""
     p = np.asarray(p, dtype=float)
     q = np.asarray(q, dtype=float)
+    if p.size + q.size <= _SMALL:
+        return np.einsum("ijk,...j,...k->...i", _HAMILTON, p, q)
     pw, px, py, pz = np.moveaxis(p, -1, 0)
     qw, qx, qy, qz = np.moveaxis(q, -1, 0)
     return np.stack(
@@ -81,8 +115,10 @@ def from_axis_angle(axis: np.ndarray, angle: np.ndarray | float) -> np.ndarray:
 
 
 def to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix ``R_AB`` (..., 3, 3) of ``q_AB``."""
+    """Rotation matrix ``R_AB`` (..., 3, 3) of ``q_AB`` (a unit quaternion)."""
     q = np.asarray(q, dtype=float)
+    if q.size <= _SMALL:
+        return np.einsum("ijkl,...k,...l->...ij", _ROT, q, q)
     w, x, y, z = np.moveaxis(q, -1, 0)
     return np.stack(
         [

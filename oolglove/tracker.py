@@ -1,0 +1,380 @@
+"""HandTracker: IMU frames in, hand keypoints out (DESIGN.md section 4).
+
+Per frame (t s; accel (6, 3) m/s^2 and gyro (6, 3) rad/s, each module in its sensor frame):
+
+1. profile calibration: ``gyro - gyro_bias``, ``(accel - accel_bias) / accel_scale``;
+2. per-module 6D orientation q_WS (`oolglove.fusion`, VQF-based);
+3. segment orientations ``q_W_seg = q_WS * q_segment_sensor^-1``; the hand module gives q_WH;
+4. relative-heading correction of each chain module (`oolglove.solver.heading`);
+5. two-axis decomposition of each chain bone in H into abduction and cumulative flexion, and
+   the profile's coupling split into the 20 joint angles (`oolglove.solver.chains`);
+6. forward kinematics to the 21 keypoints in H (`oolglove.hand`).
+
+Start rule (heading alignment): the first frame in which the hand module is present is taken
+to be the flat pose (hand flat and still, fingers extended and together, thumb alongside the
+index finger). Every module's orientation is seeded from the hand module's gravity direction
+with all segments parallel to H, so all relative headings start aligned; the accelerometers
+refine the tilt within the first second. A stream that does not start flat is still tracked:
+the heading filter pulls relative headings in whenever the hand is tilted, but the first
+seconds are less accurate (state.status has ALIGNING during the first ``align_s``).
+
+Missing modules (NaN in a module's row, or ``present[i]`` False) hold their chain's joint
+angles and are flagged; a missing hand module holds the whole frame. Saturation flags (from
+the device's status bits) are passed to the fusion filter.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from oolglove import rotations
+from oolglove.fusion import OrientationEstimator, OrientationParams
+from oolglove.hand import JOINT_NAMES, HandKinematics
+from oolglove.hand.names import N_JOINTS
+from oolglove.profile import CalibrationProfile
+from oolglove.solver.chains import ChainSetup, decompose, joint_angles
+from oolglove.solver.heading import HeadingFilter, HeadingParams, correct, evidence
+
+N_MODULES = 6
+
+
+class TrackerInputError(ValueError):
+    """Input the tracker cannot use: wrong shape, bad timestamps."""
+
+
+class TrackerStatus(enum.IntFlag):
+    """Status bits of a HandState."""
+
+    OK = 0
+    ALIGNING = 1  # within the first align_s after the start (flat-pose alignment)
+    MODULE_MISSING = 2  # at least one chain module missing: its chain holds its last angles
+    MODULE_SATURATED = 4  # at least one module reported saturation
+    HAND_MISSING = 8  # the hand module is missing: the whole frame is held
+
+
+@dataclass(frozen=True)
+class HandState:
+    """The tracked hand at one frame.
+
+    t: stream time of the frame, s. sequence: frame counter since the tracker started.
+    keypoints: (21, 3) metres in H, MediaPipe order.
+    joint_angles: (20,) radians in `oolglove.hand.JOINT_NAMES` order (see `joint_angle_dict`).
+    hand_orientation: q_WH (4,) wxyz, hand frame to world (heading relative to the start).
+    status: TrackerStatus bits. modules_present: (6,) bool.
+    heading_offsets: (5,) rad, the estimated relative heading error of each chain module.
+    """
+
+    t: float
+    sequence: int
+    keypoints: np.ndarray
+    joint_angles: np.ndarray
+    hand_orientation: np.ndarray
+    status: TrackerStatus
+    modules_present: np.ndarray
+    heading_offsets: np.ndarray
+
+    def joint_angle_dict(self) -> dict[str, float]:
+        """Joint angles by name, radians."""
+        return dict(zip(JOINT_NAMES, self.joint_angles.tolist(), strict=True))
+
+
+@dataclass(frozen=True)
+class TrackerParams:
+    """Tracker settings.
+
+    sample_rate_hz: nominal stream rate, Hz (real per-sample dt is still used). Default 200.
+    align_s: duration of the ALIGNING status after the start, s. Default 1.0.
+    fusion: per-module orientation filter parameters.
+    heading: relative-heading filter parameters.
+    heading_correction: False gives the naive baseline (no drift correction).
+    """
+
+    sample_rate_hz: float = 200.0
+    align_s: float = 1.0
+    fusion: OrientationParams | None = None
+    heading: HeadingParams | None = None
+    heading_correction: bool = True
+
+
+def _as_frame(name: str, x, shape: tuple[int, ...]) -> np.ndarray:
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TrackerInputError(f"{name}: not numeric ({exc})") from None
+    if a.shape != shape:
+        raise TrackerInputError(f"{name}: expected shape {shape}, got {a.shape}")
+    return a
+
+
+class HandTracker:
+    """Turns six IMU modules' samples into hand keypoints; see the module docstring.
+
+    ``update(t, accel, gyro)`` processes one frame and returns a HandState;
+    ``process(t, accel, gyro)`` processes N frames and returns keypoints (N, 21, 3), the same
+    as N calls of ``update`` (use ``process_states`` for everything update returns).
+    """
+
+    def __init__(self, profile: CalibrationProfile, params: TrackerParams | None = None) -> None:
+        self.profile = profile
+        self.params = params or TrackerParams()
+        self.chains = ChainSetup.from_profile(profile)
+        self.kinematics = HandKinematics.from_profile(profile)
+        self._q_seg_sensor = profile.q_segment_sensor()  # (6, 4)
+        self._q_sensor_seg = rotations.conjugate(self._q_seg_sensor)
+        self._gyro_bias = np.array([m.gyro_bias for m in profile.imus])
+        self._accel_bias = np.array([m.accel_bias for m in profile.imus])
+        self._accel_scale = np.array([m.accel_scale for m in profile.imus])
+        self.reset()
+
+    def reset(self) -> None:
+        """Start again: the next frame is the start (see the start rule)."""
+        p = self.params
+        period = 1.0 / p.sample_rate_hz
+        self._filters = [OrientationEstimator(period, p.fusion) for _ in range(N_MODULES)]
+        self._heading = HeadingFilter(p.heading)
+        self._t_last: float | None = None
+        self._t_start: float | None = None
+        self._seq = 0
+        self._q = np.zeros(N_JOINTS)  # last joint angles
+        self._q_WH = rotations.IDENTITY.copy()
+        self._keypoints = self.kinematics.keypoints(self._q)
+
+    # ------------------------------------------------------------------ input handling
+    def _check(self, t, accel, gyro, present, saturated, n: int | None):
+        lead = () if n is None else (n,)
+        a = _as_frame("accel", accel, (*lead, N_MODULES, 3))
+        g = _as_frame("gyro", gyro, (*lead, N_MODULES, 3))
+        try:
+            tt = np.asarray(t, dtype=float) if n is not None else float(t)
+        except (TypeError, ValueError):
+            raise TrackerInputError(f"t: not a number: {t!r}") from None
+        if n is not None and np.shape(tt) != (n,):
+            raise TrackerInputError(f"t: expected shape ({n},), got {np.shape(tt)}")
+        times = np.atleast_1d(tt)
+        if not np.all(np.isfinite(times)):
+            raise TrackerInputError("t: timestamps must be finite")
+        prev = (
+            np.concatenate([[self._t_last], times[:-1]])
+            if self._t_last is not None
+            else (np.concatenate([[-np.inf], times[:-1]]))
+        )
+        bad = ~(times > prev)
+        if np.any(bad):
+            i = int(np.flatnonzero(bad)[0])
+            raise TrackerInputError(
+                f"t: timestamps must increase strictly; t[{i}]={times[i]!r} follows {prev[i]!r}"
+            )
+        ok = np.isfinite(a).all(-1) & np.isfinite(g).all(-1)  # (..., 6)
+        if present is not None:
+            ok &= _as_frame("present", present, (*lead, N_MODULES)).astype(bool)
+        sat_a = np.zeros(ok.shape, bool)
+        sat_g = np.zeros(ok.shape, bool)
+        if saturated is not None:
+            s = np.asarray(saturated)
+            if s.shape != (*lead, N_MODULES, 2):
+                raise TrackerInputError(
+                    f"saturated: expected shape {(*lead, N_MODULES, 2)} (accel, gyro flags), "
+                    f"got {s.shape}"
+                )
+            sat_a, sat_g = s[..., 0].astype(bool), s[..., 1].astype(bool)
+        a = np.where(ok[..., None], a, 0.0)
+        g = np.where(ok[..., None], g, 0.0)
+        g = g - self._gyro_bias
+        a = (a - self._accel_bias) / self._accel_scale
+        return tt, a, g, ok, sat_a, sat_g
+
+    # ------------------------------------------------------------------ start rule
+    def _seed(self, accel_hand: np.ndarray) -> None:
+        """Seed every module for the flat pose from the hand module's gravity reading."""
+        up_H = rotations.rotate(self._q_seg_sensor[0], accel_hand)  # world up, in H
+        if not np.linalg.norm(up_H) > 1e-6:
+            up_H = np.array([0.0, 0.0, 1.0])
+        q_WH = rotations.from_two_vectors(up_H, np.array([0.0, 0.0, 1.0]))
+        for i, f in enumerate(self._filters):
+            f.set_orientation(rotations.normalize(rotations.multiply(q_WH, self._q_seg_sensor[i])))
+
+    # ------------------------------------------------------------------ solver pieces
+    def _abd_of_delta(self, R_WH_T: np.ndarray, q_Wbone: np.ndarray):
+        sign = self.chains.abd_sign
+
+        def abd(delta: np.ndarray) -> np.ndarray:
+            R = np.einsum(
+                "...ij,...cjk->...cik", R_WH_T, rotations.to_matrix(correct(q_Wbone, delta))
+            )
+            return decompose(R, sign)[0]
+
+        return abd
+
+    def _solve(self, q_WH: np.ndarray, q_Wbone: np.ndarray, delta: np.ndarray) -> np.ndarray:
+        """Joint angles (..., 20) from q_WH (..., 4), chain bones (..., 5, 4), delta (..., 5)."""
+        R_WH_T = np.swapaxes(rotations.to_matrix(q_WH), -1, -2)
+        R_rel = np.einsum(
+            "...ij,...cjk->...cik", R_WH_T, rotations.to_matrix(correct(q_Wbone, delta))
+        )
+        abd, beta, _twist = decompose(R_rel, self.chains.abd_sign)
+        return joint_angles(self.chains, abd, beta)
+
+    def _status(self, t: float, ok: np.ndarray, sat: np.ndarray) -> TrackerStatus:
+        s = TrackerStatus.OK
+        if t - self._t_start < self.params.align_s:
+            s |= TrackerStatus.ALIGNING
+        if not ok[0]:
+            s |= TrackerStatus.HAND_MISSING
+        if not ok[1:].all():
+            s |= TrackerStatus.MODULE_MISSING
+        if sat.any():
+            s |= TrackerStatus.MODULE_SATURATED
+        return s
+
+    # ------------------------------------------------------------------ streaming
+    def update(self, t: float, accel, gyro, present=None, saturated=None) -> HandState:
+        """Process one frame.
+
+        t: s, strictly increasing. accel (6, 3) m/s^2, gyro (6, 3) rad/s, each module in its
+        sensor frame S_i. present: optional (6,) bool (False = module missing; rows with NaN
+        count as missing). saturated: optional (6, 2) bool, per module (accel, gyro).
+        Raises TrackerInputError for wrong shapes and non-increasing or non-finite t.
+        """
+        t, a, g, ok, sat_a, sat_g = self._check(t, accel, gyro, present, saturated, None)
+        if self._t_start is None:
+            if not ok[0]:
+                self._t_last = t
+                return self._state(t, ok, sat_a | sat_g, hold=True)
+            self._seed(a[0])
+            self._t_start = t
+        self._t_last = t
+        q_WS = np.empty((N_MODULES, 4))
+        for i, f in enumerate(self._filters):
+            if ok[i]:
+                q_WS[i] = f.update(t, g[i], a[i], bool(sat_a[i]), bool(sat_g[i]))
+        if not ok[0]:
+            return self._state(t, ok, sat_a | sat_g, hold=True)
+        q_Wseg = rotations.multiply(q_WS, self._q_sensor_seg)
+        q_WH, q_Wbone = q_Wseg[0], q_Wseg[1:]
+        if self.params.heading_correction and self._heading.due(t):
+            R_WH_T = rotations.to_matrix(q_WH).T
+            ev = evidence(q_WH, q_Wbone, self._abd_of_delta(R_WH_T, q_Wbone))
+            self._heading_step(t, ev, ok)
+        delta = self._heading.delta
+        q = self._solve(q_WH, q_Wbone, delta)
+        q = np.where(np.repeat(ok[1:], 4), q, self._q)
+        self._q = q
+        self._q_WH = q_WH
+        self._keypoints = self.kinematics.keypoints(q)
+        return self._state(t, ok, sat_a | sat_g)
+
+    def _heading_step(self, t: float, ev, ok: np.ndarray) -> None:
+        phi, amp, s, abd0, slope = (np.asarray(e, float).tolist() for e in ev)
+        if not ok[1:].all():  # a missing module gives no evidence for its chain
+            for c in np.flatnonzero(~ok[1:]):
+                amp[c] = 0.0
+                slope[c] = 0.0
+        self._heading.step(t, phi, amp, s, abd0, slope)
+
+    def _state(self, t: float, ok, sat, hold: bool = False) -> HandState:
+        self._seq += 1
+        status = (
+            self._status(t, ok, sat) if self._t_start is not None else TrackerStatus.HAND_MISSING
+        )
+        return HandState(
+            t=t,
+            sequence=self._seq - 1,
+            keypoints=self._keypoints,
+            joint_angles=self._q,
+            hand_orientation=self._q_WH,
+            status=status,
+            modules_present=ok,
+            heading_offsets=self._heading.delta,
+        )
+
+    # ------------------------------------------------------------------ batch
+    def process(self, t, accel, gyro, present=None, saturated=None) -> np.ndarray:
+        """Process N frames: t (N,) s; accel, gyro (N, 6, 3) m/s^2, rad/s in each S_i.
+
+        Returns keypoints (N, 21, 3) metres in H; the same as N calls of `update`.
+        """
+        return self.process_states(t, accel, gyro, present, saturated)["keypoints"]
+
+    def process_states(self, t, accel, gyro, present=None, saturated=None) -> dict:
+        """Like `process`, returning a dict of arrays: t (N,), keypoints (N, 21, 3) m,
+        joint_angles (N, 20) rad, hand_orientation (N, 4), status (N,) int,
+        modules_present (N, 6), heading_offsets (N, 5) rad."""
+        n = int(np.shape(np.asarray(t))[0]) if np.ndim(t) == 1 else -1
+        if n < 0:
+            raise TrackerInputError(f"t: expected shape (N,), got {np.shape(t)}")
+        tt, a, g, ok, sat_a, sat_g = self._check(t, accel, gyro, present, saturated, n)
+        out_q = np.empty((n, N_JOINTS))
+        out_qwh = np.empty((n, 4))
+        out_delta = np.empty((n, 5))
+        status = np.zeros(n, dtype=np.int64)
+        if n == 0:
+            return self._pack(tt, np.empty((0, 21, 3)), out_q, out_qwh, status, ok, out_delta)
+        # start rule: frames before the first hand-present frame are held
+        start = 0
+        if self._t_start is None:
+            present_hand = np.flatnonzero(ok[:, 0])
+            start = int(present_hand[0]) if present_hand.size else n
+            if start < n:
+                self._seed(a[start, 0])
+                self._t_start = float(tt[start])
+        q_WS = np.full((n, N_MODULES, 4), np.nan)
+        for i, f in enumerate(self._filters):
+            rows = np.flatnonzero(ok[start:, i]) + start
+            if rows.size:
+                q_WS[rows, i] = f.process(
+                    tt[rows], g[rows, i], a[rows, i], sat_a[rows, i], sat_g[rows, i]
+                ).q
+        q_Wseg = rotations.multiply(q_WS, self._q_sensor_seg)
+        # heading filter: the same update times as update(), evidence in one vectorised pass
+        delta = np.empty((n, 5))
+        solved = np.zeros(n, bool)
+        solved[start:] = ok[start:, 0]
+        hf = self._heading
+        due = hf.due_indices(tt, np.flatnonzero(solved)) if self.params.heading_correction else []
+        if len(due):
+            R_WH_T = np.swapaxes(rotations.to_matrix(q_Wseg[due, 0]), -1, -2)
+            ev = evidence(
+                q_Wseg[due, 0], q_Wseg[due, 1:], self._abd_of_delta(R_WH_T, q_Wseg[due, 1:])
+            )
+            bounds = [*due.tolist(), n]
+            delta[: bounds[0]] = hf.delta
+            for j, k in enumerate(due.tolist()):
+                self._heading_step(float(tt[k]), [e[j] for e in ev], ok[k])
+                delta[k : bounds[j + 1]] = hf.delta
+        else:
+            delta[:] = hf.delta
+        q = self._solve(q_Wseg[:, 0], q_Wseg[:, 1:], delta)
+        # hold: missing chains keep their last angles; missing hand holds the whole frame
+        prev_q, prev_qwh = self._q, self._q_WH
+        for k in range(n):
+            if solved[k]:
+                qk = np.where(np.repeat(ok[k, 1:], 4), q[k], prev_q)
+                prev_q, prev_qwh = qk, q_Wseg[k, 0]
+            out_q[k], out_qwh[k] = prev_q, prev_qwh
+            status[k] = (
+                int(self._status(float(tt[k]), ok[k], sat_a[k] | sat_g[k]))
+                if (self._t_start is not None and k >= start)
+                else int(TrackerStatus.HAND_MISSING)
+            )
+        out_delta[:] = delta
+        self._q, self._q_WH = prev_q, prev_qwh
+        self._t_last = float(tt[-1])
+        self._seq += n
+        kp = self.kinematics.keypoints(out_q)
+        self._keypoints = kp[-1]
+        return self._pack(tt, kp, out_q, out_qwh, status, ok, out_delta)
+
+    @staticmethod
+    def _pack(t, kp, q, qwh, status, ok, delta) -> dict:
+        return {
+            "t": t,
+            "keypoints": kp,
+            "joint_angles": q,
+            "hand_orientation": qwh,
+            "status": status,
+            "modules_present": ok,
+            "heading_offsets": delta,
+        }
