@@ -31,7 +31,8 @@ two 48-byte frames are the smallest lossless layout (48 + 48 bytes on the wire, 
 
 Every other message (both directions, classical frames on either bus): one or more segments
 ``index u8 | seq u16 | up to 5 payload bytes``, the payload being the serial payload cut at
-field-element boundaries (so no value is split and the DBC can decode each segment). Ack
+field-element boundaries (so no value is split and the DBC can decode each segment); every
+frame of a message has the length of its longest segment (shorter ones zero-padded). Ack
 and every command fit one segment; pong, device_info and device_status take 2-4.
 
 Reassembly (`CanDecoder`): frames are grouped per node by (kind, seq tag), in any order.
@@ -181,6 +182,11 @@ class SegmentLayout:
     name: str
     segments: tuple[tuple[int, int, tuple[SegmentField, ...]], ...]
 
+    @property
+    def frame_length(self) -> int:
+        """Data length of every frame of this message (shorter segments are zero-padded)."""
+        return SEGMENT_HEADER + max(n for _, n, _ in self.segments)
+
 
 def _build_layouts() -> dict[int, SegmentLayout]:
     spec = load_spec()
@@ -226,8 +232,9 @@ def encode(message: Message, node: int, *, fd: bool = False) -> list[CanFrame]:
     if layout is None:
         raise EncodeError(f"{message.NAME} has no CAN mapping")
     cid = can_id(SEGMENTED_FUNCTION[message.MSG_TYPE], node)
+    pad = layout.frame_length - SEGMENT_HEADER
     return [
-        CanFrame(cid, bytes([i]) + _SEQ.pack(seq) + payload[start : start + n])
+        CanFrame(cid, bytes([i]) + _SEQ.pack(seq) + payload[start : start + n].ljust(pad, b"\0"))
         for i, (start, n, _) in enumerate(layout.segments)
     ]
 
@@ -590,8 +597,8 @@ class CanDecoder:
         index = data[0]
         if index >= len(layout.segments):
             return None
-        n = layout.segments[index][1]
-        if len(data) != SEGMENT_HEADER + n and not (is_fd and len(data) == fd_length(3 + n)):
+        n = layout.frame_length
+        if len(data) != n and not (is_fd and len(data) == fd_length(n)):
             return None
         seq = _SEQ.unpack_from(data, 1)[0]
         return (detail, seq), index, len(layout.segments)
@@ -913,7 +920,8 @@ def describe_markdown() -> str:
         "### Other messages: segments",
         "",
         "Each segment: byte 0 segment index, bytes 1-2 seq u16, then up to 5 payload bytes; "
-        "the serial payload is cut between field elements. Classical frames on either bus.",
+        "the serial payload is cut between field elements; all frames of a message have the "
+        "length of its longest segment (zero-padded). Classical frames on either bus.",
         "",
     ]
     rows = []
