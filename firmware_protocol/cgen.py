@@ -273,7 +273,8 @@ static inline size_t oolglove_cobs_encode(const uint8_t *in, size_t len, uint8_t
         } else {
             out[o++] = in[i];
             code++;
-            if (code == 0xFFu) {
+            if (code == 0xFFu && i + 1u < len) { /* a full block ending the input needs no
+                                                   further code byte */
                 out[code_at] = code;
                 code_at = o++;
                 code = 1;

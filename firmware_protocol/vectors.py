@@ -45,7 +45,7 @@ def ref_cobs_encode(data: bytes) -> bytes:
     """Consistent-overhead byte stuffing, without the delimiter."""
     out = bytearray([0])
     code_at, code = 0, 1
-    for b in data:
+    for i, b in enumerate(data):
         if b == 0:
             out[code_at] = code
             code_at, code = len(out), 1
@@ -53,7 +53,7 @@ def ref_cobs_encode(data: bytes) -> bytes:
         else:
             out.append(b)
             code += 1
-            if code == 0xFF:
+            if code == 0xFF and i + 1 < len(data):  # a full last block needs no more code
                 out[code_at] = code
                 code_at, code = len(out), 1
                 out.append(0)
