@@ -463,14 +463,30 @@ class OrientationEstimator:
         self._state.recovery_until = t + c.recovery_time
         if not self._state.in_recovery:
             self._state.in_recovery = True
-            self._vqf.setTauAcc(c.recovery_tau_acc)
+            self._set_tau_acc(c.recovery_tau_acc)
             if self.params.pause_motion_bias_in_recovery:
                 self._vqf.setMotionBiasEstEnabled(False)
 
     def _end_recovery(self) -> None:
         self._state.in_recovery = False
-        self._vqf.setTauAcc(self.coeffs.tau_acc)
+        self._set_tau_acc(self.coeffs.tau_acc)
         self._vqf.setMotionBiasEstEnabled(self.params.motion_bias_estimation)
+
+    def _set_tau_acc(self, tau: float) -> None:
+        """Change VQF's accelerometer time constant and restart its low-pass filter in steady
+        state at its current output. (VQF's own ``setTauAcc`` keeps the filter's internal
+        velocity, which after a fast recovery makes the slow filter overshoot by several
+        degrees.)"""
+        v = self._vqf
+        v.setTauAcc(tau)
+        st = v.state
+        if math.isnan(st["accLpState"][0]):  # still in VQF's initial averaging phase
+            return
+        b = v.coeffs["accLpB"]
+        a = v.coeffs["accLpA"]
+        y = st["lastAccLp"]
+        st["accLpState"] = [y[i] * f for i in range(3) for f in (1.0 - b[0], b[2] - a[1])]
+        v.state = st
 
     def _step(self, t: float, dt: float, g: np.ndarray, a: np.ndarray, gyro_sat: bool) -> None:
         """One sample: ``dt`` (s) > 0 since the previous one, ``g`` rad/s, ``a`` m/s^2 (already
