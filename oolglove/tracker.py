@@ -109,6 +109,20 @@ def _as_frame(name: str, x, shape: tuple[int, ...]) -> np.ndarray:
     return a
 
 
+def _hold(values: np.ndarray, valid: np.ndarray, initial: np.ndarray) -> np.ndarray:
+    """Forward-fill ``values`` (n, ...) where ``valid`` (n, k) is False, per column, starting
+    from ``initial`` (the value held before the first row)."""
+    n = values.shape[0]
+    valid = np.broadcast_to(valid, values.shape[:2])
+    if valid.all():
+        return values
+    idx = np.where(valid, np.arange(n)[:, None], -1)
+    np.maximum.accumulate(idx, axis=0, out=idx)
+    padded = np.concatenate([np.broadcast_to(initial, values.shape[1:])[None], values])
+    cols = np.arange(values.shape[1])
+    return padded[idx + 1, cols] if values.ndim == 2 else padded[idx[:, 0] + 1]
+
+
 class HandTracker:
     """Turns six IMU modules' samples into hand keypoints; see the module docstring.
 
@@ -124,6 +138,7 @@ class HandTracker:
         self.kinematics = HandKinematics.from_profile(profile)
         self._q_seg_sensor = profile.q_segment_sensor()  # (6, 4)
         self._q_sensor_seg = rotations.conjugate(self._q_seg_sensor)
+        self._R_sensor_seg = rotations.to_matrix(self._q_sensor_seg)  # (6, 3, 3)
         self._gyro_bias = np.array([m.gyro_bias for m in profile.imus])
         self._accel_bias = np.array([m.accel_bias for m in profile.imus])
         self._accel_scale = np.array([m.accel_scale for m in profile.imus])
@@ -197,25 +212,29 @@ class HandTracker:
             f.set_orientation(rotations.normalize(rotations.multiply(q_WH, self._q_seg_sensor[i])))
 
     # ------------------------------------------------------------------ solver pieces
-    def _abd_of_delta(self, R_WH_T: np.ndarray, q_Wbone: np.ndarray):
-        sign = self.chains.abd_sign
+    def _segments(self, q_WS: np.ndarray) -> np.ndarray:
+        """Segment orientations R_W_seg (..., 6, 3, 3) from module orientations (..., 6, 4)."""
+        return np.einsum("...mij,mjk->...mik", rotations.to_matrix(q_WS), self._R_sensor_seg)
 
-        def abd(delta: np.ndarray) -> np.ndarray:
-            R = np.einsum(
-                "...ij,...cjk->...cik", R_WH_T, rotations.to_matrix(correct(q_Wbone, delta))
-            )
-            return decompose(R, sign)[0]
-
-        return abd
-
-    def _solve(self, q_WH: np.ndarray, q_Wbone: np.ndarray, delta: np.ndarray) -> np.ndarray:
-        """Joint angles (..., 20) from q_WH (..., 4), chain bones (..., 5, 4), delta (..., 5)."""
-        R_WH_T = np.swapaxes(rotations.to_matrix(q_WH), -1, -2)
-        R_rel = np.einsum(
-            "...ij,...cjk->...cik", R_WH_T, rotations.to_matrix(correct(q_Wbone, delta))
-        )
+    def _solve(self, R_Wseg: np.ndarray, delta: np.ndarray) -> np.ndarray:
+        """Joint angles (..., 20) rad from segment orientations (..., 6, 3, 3) and the chains'
+        heading corrections delta (..., 5) rad."""
+        R_HW = np.swapaxes(R_Wseg[..., 0, :, :], -1, -2)
+        R_rel = np.einsum("...ij,...cjk->...cik", R_HW, correct(R_Wseg[..., 1:, :, :], delta))
         abd, beta, _twist = decompose(R_rel, self.chains.abd_sign)
         return joint_angles(self.chains, abd, beta)
+
+    def _status_array(self, t: np.ndarray, ok, sat, start: int) -> np.ndarray:
+        """Vectorised `_status` for a batch whose first solved frame is ``start``."""
+        s = np.zeros(t.shape[0], dtype=np.int64)
+        if self._t_start is None:
+            return s + int(TrackerStatus.HAND_MISSING)
+        s |= np.where(t - self._t_start < self.params.align_s, int(TrackerStatus.ALIGNING), 0)
+        s |= np.where(~ok[:, 0], int(TrackerStatus.HAND_MISSING), 0)
+        s |= np.where(~ok[:, 1:].all(1), int(TrackerStatus.MODULE_MISSING), 0)
+        s |= np.where(sat.any(1), int(TrackerStatus.MODULE_SATURATED), 0)
+        s[:start] = int(TrackerStatus.HAND_MISSING)
+        return s
 
     def _status(self, t: float, ok: np.ndarray, sat: np.ndarray) -> TrackerStatus:
         s = TrackerStatus.OK
@@ -252,17 +271,14 @@ class HandTracker:
                 q_WS[i] = f.update(t, g[i], a[i], bool(sat_a[i]), bool(sat_g[i]))
         if not ok[0]:
             return self._state(t, ok, sat_a | sat_g, hold=True)
-        q_Wseg = rotations.multiply(q_WS, self._q_sensor_seg)
-        q_WH, q_Wbone = q_Wseg[0], q_Wseg[1:]
+        R_Wseg = self._segments(q_WS)
         if self.params.heading_correction and self._heading.due(t):
-            R_WH_T = rotations.to_matrix(q_WH).T
-            ev = evidence(q_WH, q_Wbone, self._abd_of_delta(R_WH_T, q_Wbone))
+            ev = evidence(R_Wseg[0], R_Wseg[1:], self.chains.abd_sign)
             self._heading_step(t, ev, ok)
-        delta = self._heading.delta
-        q = self._solve(q_WH, q_Wbone, delta)
+        q = self._solve(R_Wseg, self._heading.delta)
         q = np.where(np.repeat(ok[1:], 4), q, self._q)
         self._q = q
-        self._q_WH = q_WH
+        self._q_WH = rotations.multiply(q_WS[0], self._q_sensor_seg[0])
         self._keypoints = self.kinematics.keypoints(q)
         return self._state(t, ok, sat_a | sat_g)
 
@@ -327,7 +343,8 @@ class HandTracker:
                 q_WS[rows, i] = f.process(
                     tt[rows], g[rows, i], a[rows, i], sat_a[rows, i], sat_g[rows, i]
                 ).q
-        q_Wseg = rotations.multiply(q_WS, self._q_sensor_seg)
+        R_Wseg = self._segments(q_WS)
+        q_WH = rotations.multiply(q_WS[:, 0], self._q_sensor_seg[0])
         # heading filter: the same update times as update(), evidence in one vectorised pass
         delta = np.empty((n, 5))
         solved = np.zeros(n, bool)
@@ -335,10 +352,7 @@ class HandTracker:
         hf = self._heading
         due = hf.due_indices(tt, np.flatnonzero(solved)) if self.params.heading_correction else []
         if len(due):
-            R_WH_T = np.swapaxes(rotations.to_matrix(q_Wseg[due, 0]), -1, -2)
-            ev = evidence(
-                q_Wseg[due, 0], q_Wseg[due, 1:], self._abd_of_delta(R_WH_T, q_Wseg[due, 1:])
-            )
+            ev = evidence(R_Wseg[due, 0], R_Wseg[due, 1:], self.chains.abd_sign)
             bounds = [*due.tolist(), n]
             delta[: bounds[0]] = hf.delta
             for j, k in enumerate(due.tolist()):
@@ -346,19 +360,13 @@ class HandTracker:
                 delta[k : bounds[j + 1]] = hf.delta
         else:
             delta[:] = hf.delta
-        q = self._solve(q_Wseg[:, 0], q_Wseg[:, 1:], delta)
+        q = self._solve(R_Wseg, delta)
         # hold: missing chains keep their last angles; missing hand holds the whole frame
-        prev_q, prev_qwh = self._q, self._q_WH
-        for k in range(n):
-            if solved[k]:
-                qk = np.where(np.repeat(ok[k, 1:], 4), q[k], prev_q)
-                prev_q, prev_qwh = qk, q_Wseg[k, 0]
-            out_q[k], out_qwh[k] = prev_q, prev_qwh
-            status[k] = (
-                int(self._status(float(tt[k]), ok[k], sat_a[k] | sat_g[k]))
-                if (self._t_start is not None and k >= start)
-                else int(TrackerStatus.HAND_MISSING)
-            )
+        chain_ok = np.repeat(solved[:, None] & ok[:, 1:], 4, axis=1)  # (n, 20)
+        out_q[:] = _hold(q, chain_ok, self._q)
+        out_qwh[:] = _hold(q_WH, solved[:, None], self._q_WH)
+        status[:] = self._status_array(tt, ok, sat_a | sat_g, start)
+        prev_q, prev_qwh = out_q[-1].copy(), out_qwh[-1].copy()
         out_delta[:] = delta
         self._q, self._q_WH = prev_q, prev_qwh
         self._t_last = float(tt[-1])

@@ -73,36 +73,49 @@ class HandKinematics:
         sa = np.sin(alpha)[..., None]
         cb = np.cos(beta)
         sb = np.sin(beta)
-        zero = np.zeros_like(cb)
-        ca = np.broadcast_to(ca, cb.shape)
-        sa = np.broadcast_to(sa, cb.shape)
-        rows = [
-            np.stack([ca * cb, -sa, ca * sb], -1),
-            np.stack([sa * cb, ca, sa * sb], -1),
-            np.stack([-sb, zero, cb], -1),
-        ]
-        return np.stack(rows, -2)
+        R = np.zeros((*beta.shape, 3, 3))
+        R[..., 0, 0] = ca * cb
+        R[..., 0, 1] = -sa
+        R[..., 0, 2] = ca * sb
+        R[..., 1, 0] = sa * cb
+        R[..., 1, 1] = ca
+        R[..., 1, 2] = sa * sb
+        R[..., 2, 0] = -sb
+        R[..., 2, 2] = cb
+        return R
 
     def fk(self, q: np.ndarray) -> FKResult:
         """Keypoints, segment rotations and origins for joint angles q (..., 20) rad."""
         R = self.chain_rotations(q)  # (..., 5, 3, 3, 3)
         lead = R.shape[:-4]
-        x = R[..., :, 0]  # (..., 5, 3 bones, 3) bone x axes in H
-        steps = self.lengths[..., None] * x  # (..., 5, 3, 3)
-        base = np.broadcast_to(self.base[:, None, :], (*lead, 5, 1, 3))
-        pts = np.concatenate([base, base + np.cumsum(steps, axis=-2)], axis=-2)  # (...,5,4,3)
-        kp = np.concatenate([np.zeros((*lead, 1, 3)), pts.reshape((*lead, 20, 3))], axis=-2)
-        rot = np.concatenate(
-            [np.broadcast_to(np.eye(3), (*lead, 1, 3, 3)), R.reshape((*lead, 15, 3, 3))], -3
-        )
-        orig = np.concatenate(
-            [np.zeros((*lead, 1, 3)), pts[..., :3, :].reshape((*lead, 15, 3))], axis=-2
-        )
+        pts = np.empty((*lead, 5, 4, 3))  # per chain: base, 2nd, 3rd joint, tip
+        pts[..., 0, :] = self.base
+        for j in range(3):
+            pts[..., j + 1, :] = pts[..., j, :] + self.lengths[:, j, None] * R[..., :, j, :, 0]
+        kp = np.zeros((*lead, 21, 3))
+        kp[..., 1:, :] = pts.reshape((*lead, 20, 3))
+        rot = np.empty((*lead, 16, 3, 3))
+        rot[..., 0, :, :] = np.eye(3)
+        rot[..., 1:, :, :] = R.reshape((*lead, 15, 3, 3))
+        orig = np.zeros((*lead, 16, 3))
+        orig[..., 1:, :] = pts[..., :3, :].reshape((*lead, 15, 3))
         return FKResult(kp, rot, orig)
 
     def keypoints(self, q: np.ndarray) -> np.ndarray:
-        """(..., 21, 3) keypoints, m in H."""
-        return self.fk(q).keypoints
+        """(..., 21, 3) keypoints, m in H (equal to ``fk(q).keypoints``, without building the
+        rotation matrices: the tracker calls this every frame)."""
+        alpha, beta = self._angles(q)
+        cb = np.cos(beta)
+        x = np.empty((*beta.shape, 3))  # bone x axes in H: Rz(alpha) Ry(beta) e_x
+        x[..., 0] = np.cos(alpha)[..., None] * cb
+        x[..., 1] = np.sin(alpha)[..., None] * cb
+        x[..., 2] = -np.sin(beta)
+        lead = beta.shape[:-2]
+        kp = np.zeros((*lead, 21, 3))
+        pts = kp[..., 1:, :].reshape((*lead, 5, 4, 3))
+        pts[...] = self.base[:, None, :]
+        pts[..., 1:, :] += np.cumsum(self.lengths[..., None] * x, axis=-2)
+        return kp
 
     def segment_rotations(self, q: np.ndarray) -> np.ndarray:
         """(..., 16, 3, 3) R_H_segment in SEGMENT_NAMES order."""
@@ -111,6 +124,38 @@ class HandKinematics:
     def segment_quaternions(self, q: np.ndarray) -> np.ndarray:
         """(..., 16, 4) wxyz q_H_segment in SEGMENT_NAMES order."""
         return self.fk(q).segment_quaternions
+
+    def site_poses(self, q: np.ndarray, segments: list[str] | tuple[str, ...],
+                   positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Poses of K sites fixed on segments, elementwise (fast, and continuous in q).
+
+        q (..., 20) rad; ``positions`` (K, 3) m, each in its segment's frame. Returns
+        (q_H_segment (..., K, 4) wxyz, continuous in q (no sign flips), p_H (..., K, 3) m).
+        """
+        from oolglove import rotations
+
+        idx = np.array([SEGMENT_NAMES.index(s) for s in segments])
+        is_bone = idx > 0
+        chain = np.where(is_bone, (idx - 1) // 3, 0)
+        bone = np.where(is_bone, (idx - 1) % 3, 0)
+        alpha, beta = self._angles(q)
+        a = 0.5 * np.where(is_bone, alpha[..., chain], 0.0)
+        b = 0.5 * np.where(is_bone, beta[..., chain, bone], 0.0)
+        ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
+        qs = np.stack([ca * cb, -sa * sb, ca * sb, sa * cb], -1)
+        # joint positions per chain: base, then cumulative bone vectors
+        c2 = np.cos(alpha)[..., None]
+        s2 = np.sin(alpha)[..., None]
+        cbb, sbb = np.cos(beta), np.sin(beta)
+        X = np.stack([c2 * cbb, s2 * cbb, -sbb], -1)  # (..., 5, 3, 3) bone x axes
+        steps = self.lengths[..., None] * X
+        O = np.empty_like(steps)
+        O[..., 0, :] = self.base
+        O[..., 1, :] = self.base + steps[..., 0, :]
+        O[..., 2, :] = O[..., 1, :] + steps[..., 1, :]
+        origin = np.where(is_bone[:, None], O[..., chain, bone, :], 0.0)
+        p = origin + rotations.rotate(qs, np.asarray(positions, float))
+        return qs, p
 
     def points_on_segments(
         self, q: np.ndarray, segments: list[str] | tuple[str, ...], positions: np.ndarray

@@ -27,11 +27,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from oolglove import rotations
-
-_Y = np.array([0.0, 1.0, 0.0])
-_Z = np.array([0.0, 0.0, 1.0])
-
 
 @dataclass(frozen=True)
 class HeadingParams:
@@ -71,24 +66,31 @@ class HeadingState:
     observable: list[bool] = field(default_factory=lambda: [False] * 5)
 
 
-def evidence(q_WH: np.ndarray, q_Wbone: np.ndarray, abd_of_delta) -> tuple[np.ndarray, ...]:
+def evidence(R_WH: np.ndarray, R_Wbone: np.ndarray, abd_sign: np.ndarray) -> tuple:
     """Per-frame evidence for the filter, vectorised.
 
-    q_WH (..., 4); q_Wbone (..., 5, 4) uncorrected chain-bone orientations;
-    ``abd_of_delta(delta)`` gives abduction (..., 5) rad for a trial correction delta (...,5).
-    Returns (phi, amp, s, abd0, slope_abd), each (..., 5): the constraint
-    ``amp cos(delta - phi) + s = 0``, the abduction at delta = 0 and d abd / d delta there.
+    R_WH (..., 3, 3) hand to world; R_Wbone (..., 5, 3, 3) uncorrected chain-bone
+    orientations; abd_sign (5,) the chains' abduction-axis signs.
+    Returns (phi, amp, s, abd0, slope), each (..., 5): the constraint
+    ``amp cos(delta - phi) + s = 0`` and the abduction at delta = 0 with its slope
+    d abd / d delta there (rad/rad).
     """
-    w = rotations.rotate(q_WH, _Z)[..., None, :]  # hand z in W
-    v = rotations.rotate(q_Wbone, _Y)  # bone y in W
+    w = R_WH[..., None, :, 2]  # hand z in W, (..., 1, 3)
+    v = R_Wbone[..., :, 1]  # bone y in W, (..., 5, 3)
     P = v[..., 0] * w[..., 0] + v[..., 1] * w[..., 1]
     Q = v[..., 1] * w[..., 0] - v[..., 0] * w[..., 1]
     S = v[..., 2] * w[..., 2]
+    # abduction from the bone y axis in H (see chains.decompose), at delta = 0 and eps
     eps = 1e-3
-    zero = np.zeros(P.shape)
-    abd0 = abd_of_delta(zero)
-    slope = (abd_of_delta(zero + eps) - abd0) / eps
-    return np.arctan2(Q, P), np.hypot(P, Q), S, abd0, slope
+    c, s = math.cos(eps), math.sin(eps)
+    v_eps = np.stack([c * v[..., 0] + s * v[..., 1], c * v[..., 1] - s * v[..., 0], v[..., 2]], -1)
+    R_HW = np.swapaxes(R_WH, -1, -2)[..., None, :, :]
+    yh0 = np.einsum("...ij,...j->...i", R_HW[..., :2, :], v)
+    yh1 = np.einsum("...ij,...j->...i", R_HW[..., :2, :], v_eps)
+    a0 = np.arctan2(-yh0[..., 0], yh0[..., 1])
+    a1 = np.arctan2(-yh1[..., 0], yh1[..., 1])
+    slope = (a1 - a0 + np.pi) % (2 * np.pi) - np.pi
+    return np.arctan2(Q, P), np.hypot(P, Q), S, a0 * abd_sign, slope / eps * abd_sign
 
 
 def _wrap(a: float) -> float:
@@ -176,8 +178,12 @@ class HeadingFilter:
         return np.array(self.state.delta)
 
 
-def correct(q_Wbone: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """Apply heading corrections: Rz(-delta) * q_Wbone; q_Wbone (..., 5, 4), delta (..., 5)."""
-    half = -0.5 * np.asarray(delta)
-    qz = np.stack([np.cos(half), np.zeros_like(half), np.zeros_like(half), np.sin(half)], -1)
-    return rotations.multiply(qz, q_Wbone)
+def correct(R_Wbone: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """Apply heading corrections: Rz(-delta) @ R_Wbone; R_Wbone (..., 5, 3, 3), delta (..., 5)."""
+    c = np.cos(delta)
+    s = np.sin(delta)
+    out = np.empty(R_Wbone.shape)
+    out[..., 0, :] = c[..., None] * R_Wbone[..., 0, :] + s[..., None] * R_Wbone[..., 1, :]
+    out[..., 1, :] = c[..., None] * R_Wbone[..., 1, :] - s[..., None] * R_Wbone[..., 0, :]
+    out[..., 2, :] = R_Wbone[..., 2, :]
+    return out
