@@ -125,8 +125,9 @@ class HandKinematics:
         """(..., 16, 4) wxyz q_H_segment in SEGMENT_NAMES order."""
         return self.fk(q).segment_quaternions
 
-    def site_poses(self, q: np.ndarray, segments: list[str] | tuple[str, ...],
-                   positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def site_poses(
+        self, q: np.ndarray, segments: list[str] | tuple[str, ...], positions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Poses of K sites fixed on segments, elementwise (fast, and continuous in q).
 
         q (..., 20) rad; ``positions`` (K, 3) m, each in its segment's frame. Returns
@@ -149,11 +150,11 @@ class HandKinematics:
         cbb, sbb = np.cos(beta), np.sin(beta)
         X = np.stack([c2 * cbb, s2 * cbb, -sbb], -1)  # (..., 5, 3, 3) bone x axes
         steps = self.lengths[..., None] * X
-        O = np.empty_like(steps)
-        O[..., 0, :] = self.base
-        O[..., 1, :] = self.base + steps[..., 0, :]
-        O[..., 2, :] = O[..., 1, :] + steps[..., 1, :]
-        origin = np.where(is_bone[:, None], O[..., chain, bone, :], 0.0)
+        J = np.empty_like(steps)  # joint positions
+        J[..., 0, :] = self.base
+        J[..., 1, :] = self.base + steps[..., 0, :]
+        J[..., 2, :] = J[..., 1, :] + steps[..., 1, :]
+        origin = np.where(is_bone[:, None], J[..., chain, bone, :], 0.0)
         p = origin + rotations.rotate(qs, np.asarray(positions, float))
         return qs, p
 

@@ -1,0 +1,227 @@
+"""Simulator: physics (rest, gyro integration, accel vs positions), error model, presets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oolglove import rotations
+from oolglove.hand import HandKinematics, within_limits
+from oolglove.profile import CalibrationProfile
+from oolglove.sim import (
+    GRAVITY,
+    IMU_PRESETS,
+    PRESETS,
+    STATUS_PRESENT,
+    STATUS_SATURATED,
+    STATUS_STALE,
+    LinkModel,
+    SimResult,
+    Simulator,
+    imu_spec,
+    simulate,
+)
+from oolglove.sim.motion import DRIVE_HI, DRIVE_LO, FingerMotion
+
+
+def _up_in_sensor(q_WS):
+    return rotations.rotate(rotations.conjugate(q_WS), np.array([0.0, 0.0, GRAVITY]))
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_at_rest_reads_gravity_up_and_zero_rate(side):
+    prof = CalibrationProfile.default(side)
+    r = simulate("still", duration_s=2.0, profile=prof, imu="ideal", realism="realistic")
+    np.testing.assert_allclose(r.accel, _up_in_sensor(r.q_WS), atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(r.accel, axis=-1), GRAVITY, atol=1e-6)
+    np.testing.assert_allclose(r.gyro, 0.0, atol=1e-9)
+    # follow_model with identity mounts: every sensor's z is up in the flat pose
+    r = simulate("still", duration_s=1.0, profile=prof, imu="ideal")
+    np.testing.assert_allclose(r.accel, np.broadcast_to([0, 0, GRAVITY], r.accel.shape), atol=1e-9)
+
+
+def test_session_starts_still_and_flat():
+    for preset in PRESETS:
+        r = simulate(preset, duration_s=1.2, imu="ideal", realism="realistic", seed=3)
+        np.testing.assert_allclose(r.joint_angles[:200], 0.0, atol=1e-12)
+        np.testing.assert_allclose(r.gyro_true[:200], 0.0, atol=1e-9)
+        z_H = rotations.rotate(r.q_WH[:200], np.array([0.0, 0.0, 1.0]))
+        np.testing.assert_allclose(z_H, np.broadcast_to([0, 0, 1.0], z_H.shape), atol=1e-12)
+
+
+def test_gyro_integrates_to_orientation_change():
+    r = simulate(
+        "random",
+        duration_s=6.0,
+        rate_hz=1000,
+        imu="ideal",
+        realism="realistic",
+        hand_motion="free",
+        seed=1,
+    )
+    dt = 1.0 / r.rate_hz
+    w = r.gyro_true
+    assert np.abs(w).max() > 3.0  # there is real motion
+    q = r.q_WS[0].copy()
+    for k in range(len(r) - 1):
+        w0, w1 = w[k], w[k + 1]
+        # 4th-order (commutator-corrected) increment
+        rv = 0.5 * (w0 + w1) * dt + (dt * dt / 12.0) * np.cross(w0, w1)
+        q = rotations.normalize(rotations.multiply(q, rotations.from_rotvec(rv)))
+    err = rotations.angle_between(q, r.q_WS[-1])
+    assert np.all(err < 2e-3), err
+
+
+def test_accel_matches_finite_differenced_positions():
+    r = simulate(
+        "grasp",
+        duration_s=5.0,
+        rate_hz=1000,
+        imu="ideal",
+        realism="realistic",
+        hand_motion="free",
+        seed=2,
+    )
+    dt = 1.0 / r.rate_hz
+    p = r.p_WS
+    a_W = (p[2:] - 2 * p[1:-1] + p[:-2]) / dt**2
+    f_S = rotations.rotate(rotations.conjugate(r.q_WS[1:-1]), a_W + np.array([0, 0, GRAVITY]))
+    assert np.abs(r.accel_true - _up_in_sensor(r.q_WS)).max() > 1.0  # real dynamics
+    np.testing.assert_allclose(f_S, r.accel_true[1:-1], atol=2e-3)
+
+
+def test_truth_is_consistent_with_the_true_profile():
+    r = simulate("typing", duration_s=3.0, realism="realistic", seed=4)
+    kin = HandKinematics.from_profile(r.true_profile)
+    np.testing.assert_allclose(kin.keypoints(r.joint_angles), r.keypoints, atol=1e-12)
+    segs = [m.segment for m in r.true_profile.imus]
+    q_Hseg, _ = kin.site_poses(r.joint_angles, segs, np.zeros((6, 3)))
+    q_WS = rotations.multiply(
+        rotations.multiply(r.q_WH[:, None], q_Hseg), r.true_profile.q_segment_sensor()
+    )
+    assert np.all(rotations.angle_between(q_WS, r.q_WS) < 1e-7)
+    for i, m in enumerate(r.true_profile.imus):
+        np.testing.assert_allclose(m.gyro_bias, r.gyro_bias[0, i])
+        np.testing.assert_allclose(m.accel_bias, r.accel_bias[0, i])
+
+
+def test_follow_model_vs_realistic():
+    prof = CalibrationProfile.default("right")
+    a = Simulator("grasp", profile=prof, realism="follow_model")
+    b = Simulator("grasp", profile=prof, realism="realistic", seed=5)
+    assert a.true_profile.geometry == prof.geometry
+    assert all(
+        np.allclose(x.q_segment_sensor, y.q_segment_sensor)
+        for x, y in zip(a.true_profile.imus, prof.imus, strict=True)
+    )
+    assert b.true_profile.geometry != prof.geometry
+    ang = rotations.angle_between(b.true_profile.q_segment_sensor(), prof.q_segment_sensor())
+    assert np.all(ang > 0) and np.all(ang < np.deg2rad(20))
+    # follow_model coupling: DIP = 2/3 PIP exactly; realistic varies around it
+    ra = a.run(10.0).joint_angles
+    rb = b.run(10.0).joint_angles
+    pip, dip = ra[:, 6::4], ra[:, 7::4]
+    np.testing.assert_allclose(dip, 2 / 3 * pip, atol=1e-12)
+    pip, dip = rb[:, 6::4], rb[:, 7::4]
+    big = pip > 0.3
+    ratio = dip[big] / pip[big]
+    assert 0.55 < np.median(ratio) < 0.8 and ratio.std() > 0.02
+
+
+@pytest.mark.parametrize("realism", ["follow_model", "realistic"])
+def test_presets_within_joint_limits(realism):
+    t = np.arange(0, 40.0, 0.01)
+    for preset in PRESETS:
+        sim = Simulator(preset, realism=realism, seed=7)
+        d = sim.glove.fingers(t)
+        assert np.all(d >= DRIVE_LO - 1e-12) and np.all(d <= DRIVE_HI + 1e-12), preset
+        q = sim.true_hand.joints_unclipped(d, t)
+        assert np.all(within_limits(q)), preset
+
+
+def test_motion_is_smooth():
+    t = np.arange(0, 20.0, 0.001)
+    for preset in PRESETS:
+        d = FingerMotion(preset, 0, 1.5)(t)
+        acc = np.diff(d, 2, axis=0) / 1e-6
+        jerk = np.diff(acc, axis=0) / 1e-3
+        assert np.abs(acc).max() < 500.0, preset  # rad/s^2: bounded, no kinks
+        assert np.abs(jerk).max() < 5e4, preset
+
+
+def test_quantisation_and_saturation():
+    spec = imu_spec("bmi270").with_ranges(accel_range_g=2.0, gyro_range_dps=125.0)
+    r = simulate("grasp", duration_s=8.0, imu=spec, hand_motion="rotate", seed=0)
+    np.testing.assert_allclose(r.accel, r.accel_counts * r.accel_lsb)
+    np.testing.assert_allclose(r.gyro, r.gyro_counts * r.gyro_lsb)
+    assert r.accel_counts.dtype == np.int16
+    assert r.gyro_lsb == pytest.approx(125.0 * np.pi / 180 / 32768)
+    sat = (r.status & STATUS_SATURATED) > 0
+    assert sat.any()
+    assert np.abs(r.gyro).max() <= 125.0 * np.pi / 180 + 1e-12
+    hit = np.any((r.gyro_counts >= 32767) | (r.gyro_counts <= -32768), axis=-1) | np.any(
+        (r.accel_counts >= 32767) | (r.accel_counts <= -32768), axis=-1
+    )
+    np.testing.assert_array_equal(sat, hit)
+    assert np.all(r.status & STATUS_PRESENT)
+
+
+def test_noise_levels_match_datasheet():
+    for name in ("bmi270", "icm42688p", "lsm6dso"):
+        spec = IMU_PRESETS[name]
+        r = simulate("still", duration_s=5.0, imu=spec.with_ranges(2.0, 125.0), seed=1)
+        sa, sg = spec.noise_sd(200.0)
+        g = r.gyro - r.gyro.mean(axis=0)
+        a = r.accel - r.accel.mean(axis=0)
+        q_g, q_a = r.gyro_lsb**2 / 12, r.accel_lsb**2 / 12
+        assert np.sqrt(g.var() - q_g) == pytest.approx(sg, rel=0.15), name
+        assert np.sqrt(a.var() - q_a) == pytest.approx(sa, rel=0.15), name
+        # biases: gyro mean = turn-on bias (plus a tiny walk)
+        np.testing.assert_allclose(r.gyro.mean(axis=0), r.gyro_bias.mean(axis=0), atol=3 * sg)
+
+
+def test_chunking_does_not_change_the_output():
+    link = LinkModel(sample_jitter_s=1e-4, lost_prob=0.05, stale_prob=0.05)
+    sim = Simulator("pinch", imu="lsm6dso", realism="realistic", seed=9, link=link)
+    whole = sim.run(12.0)
+    parts = SimResult.concatenate(list(sim.stream(chunk_samples=137, n_samples=len(whole))))
+    for k in SimResult._ARRAYS:
+        np.testing.assert_array_equal(getattr(whole, k), getattr(parts, k), err_msg=k)
+    for s in sim.samples(n_samples=5):
+        np.testing.assert_array_equal(s.accel, whole.accel[s.index])
+        assert s.t == whole.t[s.index]
+
+
+def test_link_faults():
+    link = LinkModel(lost_prob=0.1, stale_prob=0.1, absent=(4,), sample_jitter_s=2e-4)
+    r = simulate("grasp", duration_s=10.0, imu="bmi270", link=link, seed=2)
+    assert 0.07 < r.lost.mean() < 0.13
+    np.testing.assert_allclose(np.diff(r.t), 1 / 200)
+    assert 1e-4 < np.std(r.truth_t - r.t) < 3e-4
+    assert np.all(r.status[:, 4] == 0) and np.all(np.isnan(r.accel[:, 4]))
+    stale = (r.status & STATUS_STALE) > 0
+    stale[:, 4] = False
+    assert 0.07 < stale[:, :4].mean() < 0.13
+    k, i = np.nonzero(stale)
+    k, i = k[k > 0], i[k > 0]
+    np.testing.assert_array_equal(r.accel[k, i], r.accel[k - 1, i])
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="preset"):
+        simulate("juggle", duration_s=1)
+    with pytest.raises(ValueError, match="imu"):
+        simulate("still", duration_s=1, imu="mpu0000")
+    with pytest.raises(ValueError, match="realism"):
+        simulate("still", duration_s=1, realism="perfect")
+    with pytest.raises(ValueError, match="still_s"):
+        simulate("still", duration_s=1, still_s=0.5)
+
+
+def test_long_session_is_fast():
+    import time
+
+    t0 = time.perf_counter()
+    r = simulate("random", duration_s=60.0, realism="realistic")
+    assert len(r) == 12000
+    assert time.perf_counter() - t0 < 5.0
