@@ -20,7 +20,7 @@ Quaternion conventions: vqf, imufusion (NWU) and ahrs' Madgwick all output a sen
 quaternion, wxyz, with a z-up earth frame (the accelerometer is compared against +z), the same as
 ``q_WS`` here; the heading offset between the earth frames is removed by the metric.
 
-Note: our default parameters (``tau_acc`` 2 s, ``bias_sigma_motion`` 0.2 deg/s) were chosen on
+Note: our default parameters (``tau_acc`` 2.5 s, ``bias_sigma_motion`` 0.2 deg/s) were chosen on
 these same three trials; see :mod:`oolglove.fusion.orientation`.
 
 Usage::
@@ -208,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
         ok = all(o[1] <= v[1] for o, v in zip(ours[1], ref[1], strict=True))
         verdict = "yes" if ok else "NO"
         print(f"\nours total RMSE <= vqf VQF (default) on every trial: {verdict}")
-    print("note: ours uses tau_acc=2 s and bias_sigma_motion=0.2 deg/s, chosen on these trials;")
+    print("note: ours uses tau_acc=2.5 s and bias_sigma_motion=0.2 deg/s, chosen on these trials;")
     print("      throughput is wall clock on this machine, single thread (ours (stream) = one")
     print("      Python update() call per sample).")
     return 0

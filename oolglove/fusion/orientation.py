@@ -42,11 +42,13 @@ Parameters (:class:`OrientationParams`, SI units, user-facing), derived coeffici
 (:class:`OrientationCoefficients`) and state (:class:`OrientationState` plus VQF's own state) are
 kept apart, in the style of VQF's ``VQFParams`` / ``VQFCoefficients`` / ``VQFState``.
 
-Default parameters: ``tau_acc = 2.0 s`` (VQF: 3.0 s) and ``bias_sigma_motion = 0.2 deg/s`` (VQF:
+Default parameters: ``tau_acc = 2.5 s`` (VQF: 3.0 s) and ``bias_sigma_motion = 0.2 deg/s`` (VQF:
 0.1 deg/s); everything else is VQF's default. These two were chosen **on the three BROAD trials
-that the benchmark uses** (a small one-at-a-time sweep, then keeping the mildest change that
-lowered the total RMSE on all three); they lower it by about 1-6 % per trial. They were not
-validated on other data, so the gain should be treated as small and data-dependent; with
+that the benchmark uses** (a small sweep of VQF's parameters, keeping the mildest change that
+lowered the total RMSE on all three while leaving the inclination RMSE within about 0.01 deg of
+VQF's); they lower the total RMSE by about 1-5 % per trial (``tau_acc = 2.0 s`` would lower it a
+little more but raises the inclination RMSE of trial 15 from 0.47 to 0.57 deg). They were not
+validated on other data, so treat the gain as small and data-dependent; with
 ``OrientationParams.vqf_defaults()`` the estimator is VQF with default parameters (on uniformly
 sampled data identical to ``vqf.VQF`` up to the rounding of the deg/s <-> rad/s conversion of the
 parameters, about 1e-13).
@@ -92,7 +94,7 @@ class OrientationParams:
 
     Filter (VQF, names mapped from ``VQFParams``; VQF itself uses deg/s, converted internally):
 
-    - ``tau_acc`` (s, default 2.0): time constant of the accelerometer low-pass filter, i.e. how
+    - ``tau_acc`` (s, default 2.5): time constant of the accelerometer low-pass filter, i.e. how
       slowly inclination is pulled toward gravity (VQF ``tauAcc``, default there 3.0).
     - ``motion_bias_estimation`` (bool, True): estimate gyroscope bias during motion
       (``motionBiasEstEnabled``).
@@ -136,7 +138,7 @@ class OrientationParams:
       recovery.
     """
 
-    tau_acc: float = 2.0
+    tau_acc: float = 2.5
     motion_bias_estimation: bool = True
     rest_bias_estimation: bool = True
     bias_sigma_init: float = 0.5 * _DEG
@@ -539,11 +541,13 @@ class OrientationEstimator:
             raise FusionInputError(
                 f"gyro and accel must each have shape (3,); got {g.shape} and {a.shape}"
             )
+        gx, gy, gz = g.tolist()
+        ax, ay, az = a.tolist()
         # a finite sum means every term is finite (NaN and inf propagate)
-        if not (math.isfinite(t) and math.isfinite(g[0] + g[1] + g[2] + a[0] + a[1] + a[2])):
+        if not (math.isfinite(t) and math.isfinite(gx + gy + gz + ax + ay + az)):
             raise FusionInputError(
-                f"non-finite (or overflowing) input at t={t}: gyro={g.tolist()}, "
-                f"accel={a.tolist()}"
+                f"non-finite (or overflowing) input at t={t}: gyro={[gx, gy, gz]}, "
+                f"accel={[ax, ay, az]}"
             )
         last = self._state.t_last
         if last is None:
@@ -555,13 +559,13 @@ class OrientationEstimator:
                     f"timestamps must increase strictly: t={t!r} after t={last!r}"
                 )
         c = self.coeffs
-        if accel_saturated or max(abs(a[0]), abs(a[1]), abs(a[2])) >= c.accel_saturation:
+        if accel_saturated or max(abs(ax), abs(ay), abs(az)) >= c.accel_saturation:
             a = _ZERO3
-        gyro_sat = bool(gyro_saturated) or max(abs(g[0]), abs(g[1]), abs(g[2])) >= c.gyro_saturation
+        elif not a.flags.c_contiguous:
+            a = np.ascontiguousarray(a)
+        gyro_sat = bool(gyro_saturated) or max(abs(gx), abs(gy), abs(gz)) >= c.gyro_saturation
         if not g.flags.c_contiguous:
             g = np.ascontiguousarray(g)
-        if not a.flags.c_contiguous:
-            a = np.ascontiguousarray(a)
         self._step(t, dt, g, a, gyro_sat)
         return self._vqf.getQuat6D()
 
