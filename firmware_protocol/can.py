@@ -369,12 +369,14 @@ class _SeqTracker:
     def __init__(self) -> None:
         self.hi: int | None = None
         self.seen = 0  # bit k: seq (hi - k) delivered
+        self.span = 0  # window positions since tracking (re)started
+        self.prev_lost = False  # the last seq that fell out of the window was lost
         self.back_run = 0
         self.last_sample: int | None = None
 
     def accept(self, seq: int, is_sample: bool, c: CanDecoderCounters) -> bool:
         if self.hi is None:
-            self.hi, self.seen = seq, 1
+            self.hi, self.seen, self.span, self.prev_lost = seq, 1, 1, False
             self.last_sample = seq if is_sample else None
             return True
         d = (seq - self.hi) % SEQ_MODULO
@@ -391,7 +393,8 @@ class _SeqTracker:
                     c.out_of_order += 1
                     return False
                 c.resyncs += 1
-                self.hi, self.seen, self.back_run = seq, 1, 0
+                self.hi, self.seen, self.back_run, self.span = seq, 1, 0, 1
+                self.prev_lost = False
                 self.last_sample = seq if is_sample else None
                 return True
             if (self.seen >> back) & 1:
@@ -409,9 +412,11 @@ class _SeqTracker:
 
     def _advance(self, d: int, c: CanDecoderCounters) -> None:
         # bits SEQ_WINDOW-d .. SEQ_WINDOW-1 fall out of the window: unseen ones are lost
-        prev_lost = False
+        prev_lost = self.prev_lost
         lost_beyond = d - SEQ_WINDOW if d > SEQ_WINDOW else 0
         for k in range(SEQ_WINDOW - 1, max(SEQ_WINDOW - d, 0) - 1, -1):
+            if k >= self.span:
+                continue  # before tracking started
             lost = not (self.seen >> k) & 1
             if lost:
                 c.frames_lost += 1
@@ -422,7 +427,10 @@ class _SeqTracker:
             c.frames_lost += lost_beyond
             if not prev_lost:
                 c.seq_gaps += 1
+            prev_lost = True
+        self.prev_lost = prev_lost
         self.seen = (self.seen << d) & ((1 << SEQ_WINDOW) - 1) if d < SEQ_WINDOW else 0
+        self.span = min(SEQ_WINDOW, self.span + d)
 
 
 class _NodeState:

@@ -1,0 +1,537 @@
+"""CAN front ends of the emulated glove: an slcan USB-CAN adapter on a pseudo-terminal, and
+an in-process python-can ``virtual`` bus.
+
+`SlcanEmulator` (``oolglove emulate --slcan``) plays a USB-CAN adapter (Lawicel / slcan
+ASCII protocol, CANable 2.0 FD extensions) with the glove on its bus: the host opens the
+pty slave with ``slcan://PATH`` (python-can's slcan interface). Every command line ends in
+``\\r``; the adapter answers ``\\r`` (ok) or ``\\a`` (error):
+
+    S0..S8 / sXXYY   nominal bit rate (CAN frames flow whatever the rate)
+    Y2 / Y5          CAN FD data rate 2 / 5 Mbit/s (python-can sends an empty line for none)
+    O / L / C        open / open listen-only / close the channel
+    V / v / N        versions ("V1013") and serial number ("NOOL1")
+    F                status flags ("F00"); Z0/Z1 timestamps off/on; M, m, X, W accepted
+    tIIILDD.. / TIIIIIIIILDD..   transmit classical standard / extended frame -> "z" / "Z"
+    dIIIL.. / bIIIL.. / D / B    transmit CAN FD frame (without / with bit rate switch)
+
+Frames from the glove reach the host as ``t`` lines (classical) or ``b`` lines (FD with bit
+rate switch) while the channel is open. The glove's messages are mapped by
+`firmware_protocol.can` (node id from ``node`` or the glove's side: left 1, right 2).
+
+`VirtualCanEmulator` puts the same glove on a python-can virtual bus channel, for
+in-process tests: ``can://virtual/CHANNEL?node=2`` reaches it.
+
+Link faults (`FaultConfig`): drop, duplicate and reorder act per CAN frame; corrupt and
+delete are not emulated (a real controller's CRC check and automatic retransmission hide
+them). ``unplug_after_s`` closes the pty as unplugging the adapter would.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import select
+import sys
+import threading
+import time
+import tty
+from collections.abc import Callable
+
+from firmware_protocol import Message
+from firmware_protocol.can import (
+    DEFAULT_NODES,
+    FD_LENGTHS,
+    CanDecoder,
+    CanFrame,
+    encode,
+    frames_from_bytes,
+    frames_to_bytes,
+)
+from oolglove.emulator.core import DeviceCore
+from oolglove.emulator.faults import FaultConfig, FrameFaults
+
+TX_LIMIT = 1 << 16  # bytes queued for the pty before new frames are dropped
+OK = b"\r"
+ERROR = b"\a"
+HW_VERSION = "V1013"
+SERIAL = "NOOL1"
+
+
+class CanGlove:
+    """A `DeviceCore` seen as CAN frames: host frames in, device frames out.
+
+    node: the glove's CAN node id (default: left 1, right 2 by the core's side).
+    fd: send samples in the CAN FD layout.
+    faults: per-frame drop / duplicate / reorder.
+    """
+
+    def __init__(
+        self,
+        core: DeviceCore,
+        node: int | None = None,
+        fd: bool = False,
+        faults: FaultConfig | None = None,
+    ) -> None:
+        self.core = core
+        self.node = DEFAULT_NODES[core.config.side] if node is None else node
+        self.fd = fd
+        self.faults = faults or FaultConfig()
+        self.frame_faults = FrameFaults(
+            FaultConfig(
+                drop=self.faults.drop,
+                duplicate=self.faults.duplicate,
+                reorder=self.faults.reorder,
+                seed=self.faults.seed,
+            )
+        )
+        self.decoder = CanDecoder(self.node, "host_to_device")
+        self.frames_out = 0
+
+    def on_frame(self, frame, now: float) -> list[CanFrame]:
+        """The frames the glove sends after receiving ``frame`` from the bus."""
+        out: list[Message] = []
+        for cmd in self.decoder.feed(frame):
+            out += self.core.handle(cmd, now)
+        return self.encode(out)
+
+    def poll(self, now: float) -> list[CanFrame]:
+        return self.encode(self.core.poll(now))
+
+    def encode(self, messages: list[Message]) -> list[CanFrame]:
+        frames: list[CanFrame] = []
+        for m in messages:
+            for f in encode(m, self.node, fd=self.fd):
+                for chunk in self.frame_faults.apply(frames_to_bytes([f])):
+                    frames += frames_from_bytes(chunk)
+        self.frames_out += len(frames)
+        return frames
+
+
+# ---------------------------------------------------------------- slcan text
+
+
+def frame_to_slcan(frame: CanFrame, timestamp_ms: int | None = None) -> bytes:
+    """The slcan line (with its ``\\r``) a host receives for ``frame``."""
+    data = frame.data.hex().upper()
+    if frame.is_fd:
+        line = f"b{frame.arbitration_id:03X}{FD_LENGTHS.index(len(frame.data)):X}{data}"
+    else:
+        line = f"t{frame.arbitration_id:03X}{len(frame.data)}{data}"
+    if timestamp_ms is not None:
+        line += f"{timestamp_ms % 60000:04X}"
+    return line.encode("ascii") + OK
+
+
+class _Frame:
+    """A frame parsed from a host's transmit command (duck-types can.Message)."""
+
+    __slots__ = ("arbitration_id", "data", "is_extended_id", "is_fd", "is_remote_frame")
+
+    def __init__(self, cid: int, data: bytes, extended: bool, fd: bool, remote: bool) -> None:
+        self.arbitration_id = cid
+        self.data = data
+        self.is_extended_id = extended
+        self.is_fd = fd
+        self.is_remote_frame = remote
+
+
+def parse_transmit(line: str) -> _Frame:
+    """Parse a t/T/r/R/d/D/b/B command; raises ValueError when malformed."""
+    kind = line[0]
+    extended = kind in "TRDB"
+    id_len = 8 if extended else 3
+    cid = int(line[1 : 1 + id_len], 16)
+    code = int(line[1 + id_len], 16)
+    fd = kind in "dDbB"
+    if fd:
+        n = FD_LENGTHS[code]
+    elif code > 8:
+        raise ValueError("classical DLC above 8")
+    else:
+        n = code
+    if kind in "rR":
+        return _Frame(cid, b"", extended, False, True)
+    hex_data = line[2 + id_len : 2 + id_len + 2 * n]
+    if len(hex_data) != 2 * n:
+        raise ValueError("data shorter than the DLC")
+    if cid > (0x1FFFFFFF if extended else 0x7FF):
+        raise ValueError("identifier out of range")
+    return _Frame(cid, bytes.fromhex(hex_data), extended, fd, False)
+
+
+class SlcanEmulator:
+    """The glove behind an emulated slcan USB-CAN adapter on a pseudo-terminal.
+
+    core: the glove (default `DeviceCore()`, a right glove at 200 Hz).
+    node, fd, faults: as `CanGlove`; ``fd`` only changes how samples are sent (the host
+        must open with fd=1 to read them; an adapter given no 'Y' still passes FD frames).
+    link_path: optional symlink kept pointing at the current pty slave.
+    tick_s: longest sleep between polls, seconds (default 2 ms).
+    clock: time source, seconds (default time.monotonic).
+
+    Use as a context manager or ``start()`` / ``stop()``; the host opens `path`.
+    """
+
+    def __init__(
+        self,
+        core: DeviceCore | None = None,
+        *,
+        node: int | None = None,
+        fd: bool = False,
+        faults: FaultConfig | None = None,
+        link_path: str | None = None,
+        tick_s: float = 0.002,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.core = core or DeviceCore()
+        self.glove = CanGlove(self.core, node, fd, faults)
+        self.faults = self.glove.faults
+        self.link_path = link_path
+        self.tick_s = tick_s
+        self.clock = clock
+        self.device_path: str | None = None
+        self.channel_open = False
+        self.listen_only = False
+        self.bitrate_code: str | None = None
+        self.data_bitrate_code: str | None = None
+        self.timestamps = False
+        self.commands: list[str] = []  # every adapter command line seen (not transmits)
+        self.frames_to_host = 0
+        self.frames_from_host = 0
+        self.tx_dropped = 0
+        self.unplugs = 0
+        self._master: int | None = None
+        self._slave: int | None = None
+        self._rx = bytearray()
+        self._tx = bytearray()
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._replug_at: float | None = None
+        self._unplug_at: float | None = None
+
+    @property
+    def node(self) -> int:
+        return self.glove.node
+
+    @property
+    def path(self) -> str:
+        """The path a host should open: the symlink if any, else the current pty."""
+        if self.link_path:
+            return self.link_path
+        if self.device_path is None:
+            raise RuntimeError("emulator not started")
+        return self.device_path
+
+    @property
+    def url(self) -> str:
+        """An ``slcan://`` URL that opens this emulator."""
+        q = f"node={self.node}" + ("&fd=1" if self.glove.fd else "")
+        return f"slcan://{self.path}?{q}"
+
+    @property
+    def plugged(self) -> bool:
+        return self._master is not None
+
+    def start(self) -> SlcanEmulator:
+        now = self.clock()
+        if self.faults.unplug_after_s is not None:
+            self._unplug_at = now + self.faults.unplug_after_s
+        self._plug()
+        with self._lock:
+            self.core.poll(now)  # power up now: the clock starts here
+        self._thread = threading.Thread(target=self._run, name="oolglove-slcan", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        self._unplug_now()
+
+    def __enter__(self) -> SlcanEmulator:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def unplug(self, replug_after_s: float | None = None) -> None:
+        """Pull the adapter: close the pty; re-plug after ``replug_after_s`` (None: only on
+        replug())."""
+        with self._lock:
+            self._unplug_now()
+            self.unplugs += 1
+            self._replug_at = None if replug_after_s is None else self.clock() + replug_after_s
+
+    def replug(self) -> None:
+        with self._lock:
+            self._replug_at = None
+            if self._master is None:
+                self._plug()
+
+    def run_for(self, duration_s: float | None) -> None:
+        """Block for ``duration_s`` seconds (None: until interrupted)."""
+        end = None if duration_s is None else self.clock() + duration_s
+        while end is None or self.clock() < end:
+            time.sleep(0.05 if end is None else max(0.0, min(0.05, end - self.clock())))
+
+    # -------------------------------------------------------------- pty
+
+    def _plug(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        self._master, self._slave = master, slave
+        self.device_path = os.ttyname(slave)
+        self._rx.clear()
+        self._tx.clear()
+        self.channel_open = False  # a freshly plugged adapter starts closed
+        if self.link_path:
+            tmp = f"{self.link_path}.tmp{os.getpid()}"
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            os.symlink(self.device_path, tmp)
+            os.replace(tmp, self.link_path)
+
+    def _unplug_now(self) -> None:
+        with self._lock:
+            if self.link_path:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(self.link_path)
+            for fd in (self._master, self._slave):
+                if fd is not None:
+                    with contextlib.suppress(OSError):
+                        os.close(fd)
+            self._master = self._slave = None
+            self._tx.clear()
+            self.channel_open = False
+
+    # -------------------------------------------------------------- the loop
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            now = self.clock()
+            if self._unplug_at is not None and now >= self._unplug_at:
+                self._unplug_at = None
+                self.unplug(self.faults.replug_after_s)
+            if self._replug_at is not None and now >= self._replug_at:
+                self.replug()
+            master = self._master
+            if master is None:
+                with self._lock:
+                    self.glove.poll(now)  # the glove runs on; nothing reaches the host
+                time.sleep(self.tick_s)
+                continue
+            wait = max(0.0, min(self.tick_s, self.core.next_due(now) - now))
+            try:
+                readable, _, _ = select.select([master], [master] if self._tx else [], [], wait)
+            except (OSError, ValueError):
+                continue  # closed under us by unplug()
+            with self._lock:
+                if self._master is None:
+                    continue
+                if readable:
+                    self._read_host()
+                self._send(self.glove.poll(self.clock()))
+                self._flush()
+
+    def _read_host(self) -> None:
+        try:
+            data = os.read(self._master, 4096)
+        except OSError as exc:
+            if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EIO):
+                return
+            raise
+        self._rx += data
+        while True:
+            i = self._rx.find(b"\r")
+            if i < 0:
+                if len(self._rx) > 4096:  # garbage without terminator
+                    self._rx.clear()
+                return
+            line = self._rx[:i].decode("ascii", "replace").strip("\n")
+            del self._rx[: i + 1]
+            self._tx += self._command(line)
+
+    def _command(self, line: str) -> bytes:
+        """Execute one adapter command; returns the reply bytes."""
+        if not line:
+            return OK
+        c = line[0]
+        if c in "tTrRdDbB":
+            if not self.channel_open or self.listen_only:
+                return ERROR
+            try:
+                frame = parse_transmit(line)
+            except (ValueError, IndexError):
+                return ERROR
+            self.frames_from_host += 1
+            self._send(self.glove.on_frame(frame, self.clock()))
+            return b"Z\r" if c in "TRDB" else b"z\r"
+        self.commands.append(line)
+        if c == "S" and len(line) == 2 and line[1] in "012345678":
+            if self.channel_open:
+                return ERROR
+            self.bitrate_code = line
+            return OK
+        if c == "s" and len(line) == 5:
+            self.bitrate_code = line
+            return OK
+        if c == "Y" and len(line) == 2:
+            self.data_bitrate_code = line
+            return OK
+        if c in "OL" and len(line) == 1:
+            self.channel_open, self.listen_only = True, c == "L"
+            return OK
+        if line == "C":
+            self.channel_open = False
+            return OK
+        if line == "V":
+            return HW_VERSION.encode() + OK
+        if line == "v":
+            return b"v0100" + OK
+        if line == "N":
+            return SERIAL.encode() + OK
+        if line == "F":
+            return b"F00" + OK
+        if line in ("Z0", "Z1"):
+            self.timestamps = line == "Z1"
+            return OK
+        if c in "MmXWU":
+            return OK
+        return ERROR
+
+    def _send(self, frames: list[CanFrame]) -> None:
+        if not self.channel_open or self._master is None:
+            return
+        ts = int(self.clock() * 1000) if self.timestamps else None
+        for f in frames:
+            line = frame_to_slcan(f, ts)
+            if len(self._tx) + len(line) > TX_LIMIT:
+                self.tx_dropped += 1
+                continue
+            self._tx += line
+            self.frames_to_host += 1
+
+    def _flush(self) -> None:
+        while self._tx:
+            try:
+                n = os.write(self._master, self._tx)
+            except OSError as exc:
+                if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK):
+                    return
+                if exc.errno == errno.EIO:
+                    self._tx.clear()
+                    return
+                raise
+            if n <= 0:
+                return
+            del self._tx[:n]
+
+
+class VirtualCanEmulator:
+    """The glove on a python-can ``virtual`` bus channel, in this process (for tests).
+
+    The host reaches it with ``can://virtual/CHANNEL?node=N`` (see `url`).
+    """
+
+    def __init__(
+        self,
+        core: DeviceCore | None = None,
+        channel: str = "oolglove",
+        *,
+        node: int | None = None,
+        fd: bool = False,
+        faults: FaultConfig | None = None,
+        tick_s: float = 0.002,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.core = core or DeviceCore()
+        self.glove = CanGlove(self.core, node, fd, faults)
+        self.channel = channel
+        self.tick_s = tick_s
+        self.clock = clock
+        self.bus = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    @property
+    def node(self) -> int:
+        return self.glove.node
+
+    @property
+    def url(self) -> str:
+        return f"can://virtual/{self.channel}?node={self.node}" + ("&fd=1" if self.glove.fd else "")
+
+    def start(self) -> VirtualCanEmulator:
+        import can
+
+        self.bus = can.Bus(interface="virtual", channel=self.channel, receive_own_messages=False)
+        self.core.poll(self.clock())
+        self._thread = threading.Thread(target=self._run, name="oolglove-vcan", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        if self.bus is not None:
+            self.bus.shutdown()
+            self.bus = None
+
+    def __enter__(self) -> VirtualCanEmulator:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def _run(self) -> None:
+        import can
+
+        bus = self.bus
+        while not self._stop.is_set():
+            now = self.clock()
+            wait = max(0.0, min(self.tick_s, self.core.next_due(now) - now))
+            frames: list[CanFrame] = []
+            msg = bus.recv(wait)
+            while msg is not None:
+                frames += self.glove.on_frame(msg, self.clock())
+                msg = bus.recv(0)
+            frames += self.glove.poll(self.clock())
+            for f in frames:
+                bus.send(
+                    can.Message(
+                        arbitration_id=f.arbitration_id,
+                        data=f.data,
+                        is_extended_id=False,
+                        is_fd=f.is_fd,
+                        bitrate_switch=f.is_fd,
+                    )
+                )
+
+
+def run_slcan_emulator(
+    core: DeviceCore | None = None,
+    duration_s: float | None = None,
+    *,
+    out=None,
+    **options,
+) -> SlcanEmulator:
+    """Run an `SlcanEmulator` for ``duration_s`` seconds (None: until Ctrl-C), printing the
+    URL to open on ``out`` (default stdout); returns the stopped emulator (for its counters).
+    ``options`` go to `SlcanEmulator` (node, fd, faults, link_path, tick_s)."""
+    emu = SlcanEmulator(core, **options).start()
+    stream = sys.stdout if out is None else out
+    print(f"emulated slcan adapter with glove node {emu.node}: {emu.url}", file=stream, flush=True)
+    try:
+        emu.run_for(duration_s)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emu.stop()
+    return emu

@@ -1,0 +1,290 @@
+"""CAN transports (python-can): ``slcan://PATH`` and ``can://INTERFACE/CHANNEL``.
+
+    slcan:///dev/ttyACM1?bitrate=1000000            a USB-CAN adapter speaking slcan (Lawicel)
+    slcan:///dev/ttyACM1?fd=1&data_bitrate=5000000  ... CAN FD (CANable 2.0 style 'Y5')
+    can://socketcan/can0?fd=1                       Linux SocketCAN
+    can://virtual/bench?node=1                      python-can's in-process virtual bus
+    can://INTERFACE/CHANNEL?bitrate=...             any python-can interface
+
+Options (besides the common ones of every transport):
+    node: the glove's CAN node id, 0..15 (default: from ``side``, else 2 = right).
+    side: left | right, shorthand for the default node ids (left 1, right 2).
+    fd: 1 to use the CAN FD sample layout (2 frames per sample; commands stay classical).
+    bitrate: nominal bit rate, bit/s (slcan default 1000000; can:// default: the
+        interface's own configuration).
+    data_bitrate: CAN FD data bit rate, bit/s (slcan: 2000000 or 5000000).
+    tty_baudrate (slcan): serial baud rate of the adapter (default 115200; USB CDC ignores it).
+    sleep_after_open (slcan): seconds to wait after opening the port (default 0; python-can's
+        own default of 2 s suits adapters that reset when the port opens).
+
+Frames go through `firmware_protocol.can.CanDecoder` (reassembly; its counters show in
+`stats`). Bus errors (adapter unplugged, interface down) raise `LinkLost`, so the base
+class reconnects with backoff, as for serial.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import can
+import can.interfaces.slcan
+
+from firmware_protocol import Message
+from firmware_protocol.can import DEFAULT_NODES, MAX_NODE, CanDecoder, encode
+from firmware_protocol.errors import EncodeError
+from oolglove.transport.base import BadUrl, LinkLost, Transport
+from oolglove.transport.registry import Options, TransportUrl, register_scheme
+
+DEFAULT_NODE = DEFAULT_NODES[1]  # right glove
+MAX_DRAIN = 4096  # frames read in one _read_messages call at most
+SIDES = {"left": DEFAULT_NODES[0], "right": DEFAULT_NODES[1]}
+
+
+class CanTransport(Transport):
+    """A glove on a CAN bus, through any python-can interface.
+
+    interface: python-can interface name ("socketcan", "virtual", "slcan", "pcan", ...).
+    channel: the interface's channel ("can0", a virtual bus name, a serial path).
+    node: the glove's node id (0..15).
+    fd: use the CAN FD sample layout (the bus is opened with ``fd=True``).
+    bus_kwargs: more keyword arguments for ``can.Bus``.
+    """
+
+    scheme = "can"
+
+    def __init__(
+        self,
+        interface: str,
+        channel: str,
+        *,
+        node: int = DEFAULT_NODE,
+        fd: bool = False,
+        bus_kwargs: dict | None = None,
+        **options,
+    ) -> None:
+        if not 0 <= node <= MAX_NODE:
+            raise BadUrl(f"CAN node id {node} outside [0, {MAX_NODE}]")
+        self.decoder = CanDecoder(node, "device_to_host")
+        super().__init__(**options)
+        self.interface = interface
+        self.channel = channel
+        self.node = node
+        self.fd = fd
+        self.bus_kwargs = dict(bus_kwargs or {})
+        self.bus: can.BusABC | None = None
+        self.frames_in = 0
+        self.frames_out = 0
+
+    def _describe(self) -> str:
+        return self.url or f"can://{self.interface}/{self.channel}"
+
+    def _open_bus(self) -> can.BusABC:
+        kwargs = dict(self.bus_kwargs)
+        if self.fd:
+            kwargs.setdefault("fd", True)
+        return can.Bus(interface=self.interface, channel=self.channel, **kwargs)
+
+    def _connect(self) -> None:
+        try:
+            bus = self._open_bus()
+        except (can.CanInterfaceNotImplementedError, ImportError) as exc:
+            raise BadUrl(f"{self._describe()}: interface {self.interface!r}: {exc}") from None
+        except ValueError as exc:
+            raise BadUrl(f"{self._describe()}: {exc}") from None
+        except (can.CanError, OSError) as exc:
+            raise LinkLost(f"{self._describe()}: cannot open: {exc}") from None
+        self.bus = bus
+
+    def _disconnect(self) -> None:
+        bus, self.bus = self.bus, None
+        if bus is not None:
+            with contextlib.suppress(Exception):  # a vanished adapter may fail to close
+                bus.shutdown()
+
+    def _read_messages(self, timeout_s: float) -> list[tuple[Message, bytes]]:
+        bus = self.bus
+        if bus is None:
+            raise LinkLost(f"{self._describe()}: not open")
+        out: list[tuple[Message, bytes]] = []
+        feed = self.decoder.feed_with_raw
+        try:
+            frame = bus.recv(timeout_s)
+            n = 0
+            while frame is not None:
+                n += 1
+                out.extend(feed(frame, frame.timestamp or None))
+                if n >= MAX_DRAIN:
+                    break
+                frame = bus.recv(0)
+        except (can.CanError, OSError, ValueError) as exc:
+            raise LinkLost(f"{self._describe()}: read failed: {exc}") from None
+        self.frames_in += n
+        return out
+
+    def _write_message(self, message: Message) -> None:
+        bus = self.bus
+        if bus is None:
+            raise LinkLost(f"{self._describe()}: not open")
+        try:
+            frames = encode(message, self.node, fd=self.fd)
+        except EncodeError as exc:
+            raise ValueError(str(exc)) from None
+        try:
+            for f in frames:
+                bus.send(
+                    can.Message(
+                        arbitration_id=f.arbitration_id,
+                        data=f.data,
+                        is_extended_id=False,
+                        is_fd=f.is_fd,
+                        bitrate_switch=f.is_fd,
+                    ),
+                    timeout=0.5,
+                )
+        except (can.CanError, OSError, ValueError) as exc:
+            raise LinkLost(f"{self._describe()}: send failed: {exc}") from None
+        self.frames_out += len(frames)
+
+    def _extra_stats(self) -> dict:
+        return {"can_frames_in": self.frames_in, "can_frames_out": self.frames_out}
+
+
+class SlcanTransport(CanTransport):
+    """A glove behind a USB-CAN adapter speaking slcan (python-can's ``slcan`` interface).
+
+    path: the adapter's serial port (or a pyserial URL).
+    bitrate: nominal bit rate (one of slcan's S0..S8 rates; default 1 Mbit/s).
+    data_bitrate: CAN FD data rate (2000000 or 5000000; needs ``fd``).
+    """
+
+    scheme = "slcan"
+
+    def __init__(
+        self,
+        path: str,
+        *,
+        bitrate: int = 1_000_000,
+        data_bitrate: int | None = None,
+        tty_baudrate: int = 115200,
+        sleep_after_open: float = 0.0,
+        **options,
+    ) -> None:
+        super().__init__("slcan", path, **options)
+        if not path:
+            raise BadUrl("slcan:// needs the adapter's serial port, e.g. slcan:///dev/ttyACM1")
+        if bitrate not in can.interfaces.slcan.slcanBus._BITRATES:
+            rates = ", ".join(str(r) for r in sorted(can.interfaces.slcan.slcanBus._BITRATES))
+            raise BadUrl(f"slcan://{path}: bitrate {bitrate} is not an slcan rate ({rates})")
+        if data_bitrate is not None and data_bitrate not in (2_000_000, 5_000_000):
+            raise BadUrl(f"slcan://{path}: data_bitrate must be 2000000 or 5000000")
+        if data_bitrate is not None and not self.fd:
+            raise BadUrl(f"slcan://{path}: data_bitrate needs fd=1")
+        if self.fd and data_bitrate is None:
+            data_bitrate = 5_000_000
+        self.path = path
+        self.bitrate = bitrate
+        self.data_bitrate = data_bitrate
+        self.tty_baudrate = tty_baudrate
+        self.sleep_after_open = sleep_after_open
+
+    def _describe(self) -> str:
+        return self.url or f"slcan://{self.path}"
+
+    def _open_bus(self) -> can.BusABC:
+        bus = can.interfaces.slcan.slcanBus(
+            self.path,
+            tty_baudrate=self.tty_baudrate,
+            bitrate=self.bitrate,
+            sleep_after_open=self.sleep_after_open,
+            timeout=0.001,
+            **self.bus_kwargs,
+        )
+        if self.data_bitrate:
+            try:
+                bus.set_bitrate(self.bitrate, self.data_bitrate)
+            except Exception:
+                with contextlib.suppress(Exception):
+                    bus.shutdown()
+                raise
+        return bus
+
+
+def _opt_int(opts: Options, name: str, lo: int = 0, hi: int | None = None) -> int | None:
+    v = opts.pop_raw(name)
+    if v is None or v == "":
+        return None
+    try:
+        i = int(v)
+    except (TypeError, ValueError):
+        raise BadUrl(f"{opts.url.raw!r}: option {name}={v!r} is not an integer") from None
+    if i < lo or (hi is not None and i > hi):
+        raise BadUrl(f"{opts.url.raw!r}: option {name}={v!r} outside [{lo}, {hi}]")
+    return i
+
+
+def _node(opts: Options) -> int:
+    side = opts.get_str("side")
+    node = _opt_int(opts, "node", 0, MAX_NODE)
+    if side is not None and side.lower() not in SIDES:
+        raise BadUrl(f"{opts.url.raw!r}: side={side!r} is not left or right")
+    if node is not None:
+        return node
+    return SIDES[side.lower()] if side is not None else DEFAULT_NODE
+
+
+def _can_from_url(url: TransportUrl, **options) -> CanTransport:
+    opts = Options(url, options)
+    node = _node(opts)
+    fd = opts.get_bool("fd", False)
+    kwargs: dict = {}
+    for name in ("bitrate", "data_bitrate"):
+        v = _opt_int(opts, name, 1)
+        if v is not None:
+            kwargs[name] = v
+    extra = opts.pop_raw("bus_kwargs")
+    if isinstance(extra, dict):
+        kwargs.update(extra)
+    common = opts.common()
+    opts.finish()
+    interface, _, channel = url.target.partition("/")
+    if not interface or not channel:
+        raise BadUrl(
+            f"{url.raw!r}: expected can://INTERFACE/CHANNEL, e.g. can://socketcan/can0 "
+            "or can://virtual/bench"
+        )
+    if interface not in can.VALID_INTERFACES:
+        raise BadUrl(
+            f"{url.raw!r}: unknown python-can interface {interface!r}; "
+            f"known: {', '.join(sorted(can.VALID_INTERFACES))}"
+        )
+    return CanTransport(interface, channel, node=node, fd=fd, bus_kwargs=kwargs, **common)
+
+
+def _slcan_from_url(url: TransportUrl, **options) -> SlcanTransport:
+    opts = Options(url, options)
+    node = _node(opts)
+    fd = opts.get_bool("fd", False)
+    bitrate = opts.get_int("bitrate", 1_000_000, lo=1)
+    data_bitrate = _opt_int(opts, "data_bitrate", 1)
+    tty_baudrate = opts.get_int("tty_baudrate", 115200, lo=50)
+    sleep_after_open = opts.get_float("sleep_after_open", 0.0, lo=0.0, hi=10.0)
+    common = opts.common()
+    opts.finish()
+    if not url.target:
+        raise BadUrl(f"{url.raw!r}: slcan:// needs the adapter's port, e.g. slcan:///dev/ttyACM1")
+    return SlcanTransport(
+        url.target,
+        node=node,
+        fd=fd,
+        bitrate=bitrate,
+        data_bitrate=data_bitrate,
+        tty_baudrate=tty_baudrate,
+        sleep_after_open=sleep_after_open,
+        **common,
+    )
+
+
+register_scheme("can", _can_from_url)
+register_scheme("slcan", _slcan_from_url)
+
+__all__ = ["DEFAULT_NODE", "CanTransport", "SlcanTransport"]
