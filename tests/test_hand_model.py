@@ -158,3 +158,14 @@ def test_points_on_segments_and_shapes():
     np.testing.assert_allclose(pos[0, 1], [0.092 + 0.042 + 0.01, 0.024, 0.007])
     with pytest.raises(ValueError, match="joint angles"):
         k.fk(np.zeros(19))
+
+
+@pytest.mark.parametrize("shape", [(20,), (7, 20), (3, 4, 20)])
+def test_keypoints_fast_path_equals_fk(shape):
+    _, k = _kin("left")
+    q = np.random.default_rng(4).uniform(JOINT_LOWER, JOINT_UPPER, size=shape)
+    np.testing.assert_allclose(k.keypoints(q), k.fk(q).keypoints, atol=1e-15)
+    qs, p = k.site_poses(q, SEGMENT_NAMES, np.full((16, 3), 0.01))
+    R, p2 = k.points_on_segments(q, SEGMENT_NAMES, np.full((16, 3), 0.01))
+    np.testing.assert_allclose(p, p2, atol=1e-15)
+    np.testing.assert_allclose(rotations.to_matrix(qs), R, atol=1e-14)

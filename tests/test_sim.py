@@ -225,3 +225,27 @@ def test_long_session_is_fast():
     r = simulate("random", duration_s=60.0, realism="realistic")
     assert len(r) == 12000
     assert time.perf_counter() - t0 < 5.0
+
+
+def test_truth_source_matches_stream():
+    sim = Simulator("spread", imu="ideal", realism="realistic", seed=6)
+    r = sim.run(3.0)
+    src = sim.motion_source()
+    for k in (0, 250, 599):
+        a, g = src.sample(r.t[k])
+        np.testing.assert_allclose(a, r.accel_true[k], atol=1e-9)
+        np.testing.assert_allclose(g, r.gyro_true[k], atol=1e-9)
+    a, g = src.sample_many(r.t[:10])
+    assert a.shape == g.shape == (10, 6, 3)
+
+
+def test_truth_source_lookahead_is_exact():
+    sim = Simulator("typing", imu="ideal", seed=8)
+    r = sim.run(4.0)
+    src = sim.motion_source()
+    for k in range(0, 800, 3):
+        a, g = src.sample(r.t[k])
+        np.testing.assert_allclose(a, r.accel_true[k], atol=1e-9)
+        np.testing.assert_allclose(g, r.gyro_true[k], atol=1e-9)
+    a, _ = src.sample(0.1234)  # off-grid still works
+    assert a.shape == (6, 3)

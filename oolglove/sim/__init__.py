@@ -30,6 +30,7 @@ from oolglove.sim.simulator import (
     SimResult,
     SimSample,
     Simulator,
+    TruthSource,
     simulate,
 )
 from oolglove.sim.truehand import REALISMS, TrueHand
@@ -56,6 +57,7 @@ __all__ = [
     "Simulator",
     "TrueHand",
     "Truth",
+    "TruthSource",
     "imu_spec",
     "simulate",
 ]

@@ -287,12 +287,62 @@ class Simulator:
                 )
                 i += 1
 
+    def motion_source(self) -> TruthSource:
+        """This session's error-free truth as an emulator MotionSource (``sample(t_s)``)."""
+        return TruthSource(self)
+
     def run(self, duration_s: float) -> SimResult:
         """The first ``duration_s`` seconds as one :class:`SimResult`."""
         n = round(duration_s * self.rate_hz)
         if n < 1:
             raise ValueError(f"duration_s: too short ({duration_s} s)")
         return SimResult.concatenate(list(self.stream(BLOCK, n)))
+
+
+class TruthSource:
+    """Error-free IMU truth of a :class:`Simulator` at arbitrary times (the emulator's
+    ``MotionSource`` protocol).
+
+    ``sample(t_s)`` -> (accel (6, 3) m/s^2 specific force, gyro (6, 3) rad/s), each in its
+    sensor frame S, at ``t_s`` seconds since the session start; ``sample_many(t)`` for an
+    array of times (N,) -> (N, 6, 3) each; ``truth(t)`` -> :class:`Truth`. Stateless: any
+    order of times works. Sensor errors are not applied (use :meth:`Simulator.stream`).
+    Regularly spaced calls are served from a look-ahead batch (~0.02 ms a call instead of
+    ~1.5 ms).
+    """
+
+    LOOKAHEAD = 256
+
+    def __init__(self, sim: Simulator) -> None:
+        self.glove = sim.glove
+        self._t = np.empty(0)
+        self._a = self._g = np.empty((0, 6, 3))
+        self._last: float | None = None
+
+    def truth(self, t: np.ndarray) -> Truth:
+        return self.glove.truth(np.atleast_1d(np.asarray(t, float)))
+
+    def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        t_s = float(t_s)
+        if len(self._t):
+            k = int(np.searchsorted(self._t, t_s))
+            for j in (k - 1, k):
+                if 0 <= j < len(self._t) and abs(self._t[j] - t_s) < 1e-9:
+                    self._last = t_s
+                    return self._a[j].copy(), self._g[j].copy()
+        dt = t_s - self._last if self._last is not None else 0.0
+        self._last = t_s
+        if 0.0 < dt < 1.0:
+            self._t = t_s + dt * np.arange(self.LOOKAHEAD)
+        else:
+            self._t = np.array([t_s])
+        tr = self.truth(self._t)
+        self._a, self._g = tr.accel, tr.gyro
+        return self._a[0].copy(), self._g[0].copy()
+
+    def sample_many(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        tr = self.truth(t)
+        return tr.accel, tr.gyro
 
 
 def simulate(
