@@ -189,6 +189,37 @@ def test_jittered_and_lost_samples_are_tracked_with_real_dt(lost_fraction):
     assert err_naive.total_rmse_deg > 4 * err.total_rmse_deg
 
 
+def test_real_dt_integration_is_exact_for_lost_and_jittered_samples():
+    # constant 1 rad/s about the vertical: accel is constant, the heading must equal the
+    # integrated angle exactly, however the samples are spaced
+    rng = np.random.default_rng(9)
+    dt = TS * np.array([1.0] * 50 + list(1.0 + rng.uniform(-0.4, 0.4, 200)) + [2.0, 3.0, 1.7])
+    t = np.cumsum(dt)
+    gyro = np.tile([0.0, 0.0, 1.0], (t.size, 1))
+    accel = np.tile([0.0, 0.0, G], (t.size, 1))
+    params = OrientationParams(rest_bias_estimation=False, motion_bias_estimation=False,
+                               dt_tolerance=0.0)
+    q = orientation_6d(t, gyro, accel, params, sample_period=TS)
+    expected = (t - t[0] + TS) * 1.0                     # first sample: one nominal period
+    yaw = np.unwrap(rot.heading_of(q))
+    np.testing.assert_allclose(yaw, expected, atol=1e-9)
+
+
+def test_timestamp_quantisation_within_tolerance_uses_nominal_period():
+    # integer-microsecond timestamps of a 208 Hz sensor: intervals of 4807 or 4808 us
+    ts = 1.0 / 208.0
+    n = 2000
+    t_exact = np.arange(n) * ts
+    t_us = np.round(t_exact * 1e6) * 1e-6
+    gyro, accel, _ = synth(t_exact, motion_profile(t_exact), noise=0.2)
+    a = orientation_6d(t_us, gyro, accel, sample_period=ts)
+    b = orientation_6d(t_exact, gyro, accel, sample_period=ts)
+    assert np.array_equal(a, b)
+    exact = orientation_6d(t_us, gyro, accel, OrientationParams(dt_tolerance=0.0),
+                           sample_period=ts)
+    assert np.degrees(rot.angle_between(exact, b)).max() < 0.05
+
+
 def test_gap_longer_than_max_dt_is_clamped_and_starts_recovery():
     est = OrientationEstimator(TS, OrientationParams(max_dt=0.05, recovery_time=0.3))
     a = np.array([0.0, 0.0, G])

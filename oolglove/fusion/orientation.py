@@ -119,9 +119,13 @@ class OrientationParams:
 
     Timing:
 
-    - ``dt_tolerance`` (unitless, 1e-6): a sample whose interval is within
+    - ``dt_tolerance`` (unitless, 1e-3): a sample whose interval is within
       ``dt_tolerance * sample_period`` of the nominal period is integrated with the nominal period
-      (fast path); others are integrated with their real dt (see the module docstring).
+      (fast path: VQF's C++ batch loop, about 1.5 M samples/s); others are integrated with their
+      real dt (see the module docstring; about 80 k samples/s in a batch). The default treats
+      deviations below 0.1 % as timestamp quantisation (e.g. integer-microsecond device
+      timestamps of a 208 Hz sensor alternate between 4807 and 4808 us); the rotation error this
+      allows is at most 0.1 % of the rotation in such a sample. Set 0 to always use the real dt.
     - ``max_dt`` (s, 0.1): intervals longer than this are gaps; only ``max_dt`` of a gap is
       integrated and a recovery period starts.
 
@@ -151,7 +155,7 @@ class OrientationParams:
     rest_filter_tau: float = 0.5
     rest_threshold_gyro: float = 2.0 * _DEG
     rest_threshold_accel: float = 0.5
-    dt_tolerance: float = 1e-6
+    dt_tolerance: float = 1e-3
     max_dt: float = 0.1
     gyro_saturation: float | None = None
     accel_saturation: float | None = None
