@@ -487,3 +487,34 @@ def test_c_cobs_and_crc_match_python_libraries(build, variant, blobs):
     assert run(build, "cobs_decode", [e.hex() for e in encoded], variant) == lines
     assert run(build, "cobs_decode", lines, variant) == [_py_cobs_decode(b) for b in blobs]
     assert run(build, "crc", lines, variant) == [f"{crc32c(b):08x}" for b in blobs]
+
+
+def test_doc_c_example_compiles(build):
+    """The firmware example in docs/protocol.md compiles against the generated header."""
+    from firmware_protocol import docgen
+
+    doc = docgen.generate(load_spec())
+    example = doc.split("```c\n", 1)[1].split("```", 1)[0]
+    stubs = "\n".join(
+        [
+            "#include <stdbool.h>",
+            "#include <stddef.h>",
+            "#include <stdint.h>",
+            "void uart_write(const uint8_t *buf, size_t n);",
+            "bool uart_try_write(const uint8_t *buf, size_t n);",
+            "uint32_t micros(void);",
+            "void imu_set_rate(uint16_t rate_hz);",
+            "void send_device_info(void);",
+            "extern uint32_t tx_dropped;",
+            "",
+        ]
+    )
+    src = build["dir"] / "doc_example.c"
+    src.write_text(stubs + example)
+    built = subprocess.run(
+        [GCC, *STRICT, "-c", str(src), "-o", str(build["dir"] / "doc_example.o")],
+        capture_output=True,
+        text=True,
+        cwd=build["dir"],
+    )
+    assert built.returncode == 0, built.stderr
