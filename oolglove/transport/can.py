@@ -25,6 +25,7 @@ class reconnects with backoff, as for serial.
 from __future__ import annotations
 
 import contextlib
+import time
 
 import can
 import can.interfaces.slcan
@@ -36,7 +37,8 @@ from oolglove.transport.base import BadUrl, LinkLost, Transport
 from oolglove.transport.registry import Options, TransportUrl, register_scheme
 
 DEFAULT_NODE = DEFAULT_NODES[1]  # right glove
-MAX_DRAIN = 4096  # frames read in one _read_messages call at most
+MAX_DRAIN = 512  # frames read in one _read_messages call at most ...
+MAX_DRAIN_S = 0.02  # ... or for this long, so messages reach the caller promptly
 SIDES = {"left": DEFAULT_NODES[0], "right": DEFAULT_NODES[1]}
 
 
@@ -110,10 +112,11 @@ class CanTransport(Transport):
         try:
             frame = bus.recv(timeout_s)
             n = 0
+            end = time.monotonic() + MAX_DRAIN_S
             while frame is not None:
                 n += 1
                 out.extend(feed(frame, frame.timestamp or None))
-                if n >= MAX_DRAIN:
+                if n >= MAX_DRAIN or (n % 32 == 0 and time.monotonic() > end):
                     break
                 frame = bus.recv(0)
         except (can.CanError, OSError, ValueError) as exc:
@@ -191,7 +194,7 @@ class SlcanTransport(CanTransport):
         return self.url or f"slcan://{self.path}"
 
     def _open_bus(self) -> can.BusABC:
-        bus = can.interfaces.slcan.slcanBus(
+        bus = FastSlcanBus(
             self.path,
             tty_baudrate=self.tty_baudrate,
             bitrate=self.bitrate,
@@ -207,6 +210,50 @@ class SlcanTransport(CanTransport):
                     bus.shutdown()
                 raise
         return bus
+
+
+class FastSlcanBus(can.interfaces.slcan.slcanBus):
+    """python-can's slcan interface, reading the port in chunks instead of byte by byte.
+
+    The stock reader calls ``read(1)`` per byte, about 60 kB/s in CPython: less than one
+    glove at 500 Hz produces. This one reads what is waiting, queues every complete line on
+    the bus's own line queue (which `_recv_internal` drains first) and parses lines exactly
+    as python-can does.
+    """
+
+    def _read(self, timeout: float | None) -> str | None:
+        port = self.serialPortOrig
+        deadline = None if timeout is None else time.monotonic() + timeout
+        buf = self._buffer
+        with can.exceptions.error_check("Could not read from serial device"):
+            while True:
+                chunk = port.read(max(1, port.in_waiting))
+                if chunk:
+                    buf.extend(chunk)
+                    lines = _split_lines(buf)
+                    if lines:
+                        for line in lines[1:]:
+                            self._queue.put_nowait(line)
+                        return lines[0]
+                if deadline is not None and time.monotonic() >= deadline:
+                    return None
+
+
+def _split_lines(buf: bytearray) -> list[str]:
+    """Remove and return every complete reply (ending in \\r or \\a) from ``buf``."""
+    out = []
+    start = 0
+    n = len(buf)
+    while start < n:
+        i = buf.find(b"\r", start)
+        j = buf.find(b"\a", start, i if i >= 0 else n)
+        end = j if j >= 0 else i
+        if end < 0:
+            break
+        out.append(buf[start : end + 1].decode("ascii", "replace"))
+        start = end + 1
+    del buf[:start]
+    return out
 
 
 def _opt_int(opts: Options, name: str, lo: int = 0, hi: int | None = None) -> int | None:
