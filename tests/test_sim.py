@@ -249,3 +249,9 @@ def test_truth_source_lookahead_is_exact():
         np.testing.assert_allclose(g, r.gyro_true[k], atol=1e-9)
     a, _ = src.sample(0.1234)  # off-grid still works
     assert a.shape == (6, 3)
+
+
+def test_pinch_closes_thumb_and_index():
+    r = simulate("pinch", duration_s=12.0, imu="ideal", realism="realistic", seed=0)
+    d = np.linalg.norm(r.keypoints[:, 4] - r.keypoints[:, 8], axis=-1)
+    assert d.min() < 0.025 and d.max() > 0.05

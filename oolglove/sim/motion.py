@@ -61,8 +61,14 @@ def _pose(**ranges: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
 _OPEN = _pose(curls=(-0.05, 0.3), abds=(-0.05, 0.08), thumb_abd=(0.0, 0.3),
               thumb_curl=(-0.1, 0.3))  # fmt: skip
 _CLOSED = {
-    "pinch": _pose(curls=(0.2, 1.0), abds=(-0.05, 0.05), index_curl=(1.3, 1.6),
-                   index_abd=(-0.05, 0.1), thumb_abd=(0.4, 0.7), thumb_curl=(0.7, 1.1)),
+    "pinch": _pose(
+        curls=(0.2, 1.0),
+        abds=(-0.05, 0.05),
+        index_curl=(1.4, 1.6),
+        index_abd=(0.15, 0.3),
+        thumb_abd=(0.0, 0.15),
+        thumb_curl=(0.6, 0.8),
+    ),
     "spread": _pose(curls=(-0.1, 0.15), index_abd=(0.25, 0.35), middle_abd=(-0.1, 0.1),
                     ring_abd=(0.15, 0.25), little_abd=(0.3, 0.4), thumb_abd=(0.6, 0.9),
                     thumb_curl=(-0.15, 0.1)),
