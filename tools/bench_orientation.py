@@ -207,7 +207,9 @@ def main(argv: list[str] | None = None) -> int:
     if ours and ref:
         ok = all(o[1] <= v[1] for o, v in zip(ours[1], ref[1], strict=True))
         verdict = "yes" if ok else "NO"
-        print(f"\nours total RMSE <= vqf VQF (default) on every trial: {verdict}")
+        detail = ", ".join(f"{s}: {o[1]:.3f} vs {v[1]:.3f}"
+                           for s, o, v in zip(short, ours[1], ref[1], strict=True))
+        print(f"\nours total RMSE <= vqf VQF (default) on every trial: {verdict} ({detail})")
     print("note: ours uses tau_acc=2.5 s and bias_sigma_motion=0.2 deg/s, chosen on these trials;")
     print("      throughput is wall clock on this machine, single thread (ours (stream) = one")
     print("      Python update() call per sample).")
