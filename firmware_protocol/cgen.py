@@ -15,6 +15,7 @@ Serialisation is done byte by byte, so it is endian-independent.
 from __future__ import annotations
 
 import sys
+import textwrap
 from pathlib import Path
 
 from firmware_protocol.spec import FieldSpec, MessageSpec, ProtocolSpec, load_spec
@@ -67,15 +68,19 @@ def _struct_name(m: MessageSpec) -> str:
     return f"oolglove_{m.name}_t"
 
 
-def _field_decl(f: FieldSpec) -> str:
+def _field_decl(f: FieldSpec, offset: int) -> list[str]:
     arr = f"[{f.count}]" if f.count > 1 else ""
-    unit = f" [{f.unit}]" if f.unit else ""
-    extra = ""
+    extra = [f"Payload offset {offset}, {f.size} byte{'s' if f.size > 1 else ''}."]
+    if f.unit:
+        extra.append(f"Unit: {f.unit}.")
     if f.enum:
-        extra = f" (enum oolglove_{f.enum})"
+        extra.append(f"Values: enum oolglove_{f.enum}.")
     elif f.bitfield:
-        extra = f" (bits OOLGLOVE_{f.bitfield.upper()}_*)"
-    return f"    {f.c_type} {f.name}{arr}; /**< {_comment(f.doc)}{unit}{extra} */"
+        extra.append(f"Bits: OOLGLOVE_{f.bitfield.upper()}_*.")
+    text = _comment(f"{f.doc} {' '.join(extra)}")
+    lines = textwrap.wrap(text, 92, initial_indent="    /** ", subsequent_indent="     *  ")
+    lines[-1] += " */"
+    return [*lines, f"    {f.c_type} {f.name}{arr};"]
 
 
 def _gen_constants(spec: ProtocolSpec) -> list[str]:
@@ -121,15 +126,16 @@ def _gen_constants(spec: ProtocolSpec) -> list[str]:
 def _gen_structs(spec: ProtocolSpec) -> list[str]:
     out = ["", "/* ------------------------------------------------------------------ messages */"]
     for m in spec.messages:
-        out += [
-            "",
-            f"/** {_comment(m.doc)}",
-            f" *  Message type 0x{m.id:02X}, {m.direction.replace('_', ' ')}, "
-            f"payload {m.payload_size} bytes. */",
-            "typedef struct {",
-        ]
+        doc = _comment(
+            f"{m.doc} Message type 0x{m.id:02X}, {m.direction.replace('_', ' ')}, "
+            f"payload {m.payload_size} bytes."
+        )
+        out += ["", *textwrap.wrap(doc, 96, initial_indent="/** ", subsequent_indent=" *  ")]
+        out[-1] += " */"
+        out.append("typedef struct {")
         if m.fields:
-            out += [_field_decl(f) for f in m.fields]
+            for f, off in m.offsets():
+                out += _field_decl(f, off)
         else:
             out.append("    uint8_t unused_; /**< no payload; C forbids empty structs */")
         out.append(f"}} {_struct_name(m)};")
@@ -435,6 +441,32 @@ static inline oolglove_status_t oolglove_accumulator_push(oolglove_accumulator_t
 """
 
 
+def _signature(ret: str, name: str, params: list[str]) -> list[str]:
+    """A static inline function's signature, wrapped to stay within 100 columns."""
+    one = f"static inline {ret} {name}({', '.join(params)})"
+    if len(one) <= 100:
+        return [one]
+    lines = [f"static inline {ret}"]
+    head, indent = f"{name}(", " " * (len(name) + 1)
+    current = head
+    for i, p in enumerate(params):
+        piece = p + (", " if i < len(params) - 1 else ")")
+        if len(current) + len(piece.rstrip()) > 100 and current.strip() not in ("", head):
+            lines.append(current.rstrip())
+            current = indent
+        current += piece
+    lines.append(current)
+    return lines
+
+
+def _enum_check(expr: str, values: list[int]) -> str:
+    """A C condition true when ``expr`` (an unsigned field) holds one of ``values``."""
+    lo, hi = min(values), max(values)
+    if sorted(values) == list(range(lo, hi + 1)):
+        return f"({expr} <= {hi}u)" if lo == 0 else f"({expr} >= {lo}u && {expr} <= {hi}u)"
+    return "(" + " || ".join(f"{expr} == {v}u" for v in sorted(values)) + ")"
+
+
 def _gen_codecs(spec: ProtocolSpec) -> list[str]:
     out = ["", "/* ------------------------------------------------------------------ codecs */"]
     for m in spec.messages:
@@ -444,7 +476,7 @@ def _gen_codecs(spec: ProtocolSpec) -> list[str]:
         out += [
             "",
             f"/** Write the {m.payload_size}-byte payload of {m.name} into payload. */",
-            f"static inline void oolglove_{m.name}_pack(const {T} *msg, uint8_t *payload)",
+            *_signature("void", f"oolglove_{m.name}_pack", [f"const {T} *msg", "uint8_t *payload"]),
             "{",
         ]
         if not m.fields:
@@ -466,7 +498,9 @@ def _gen_codecs(spec: ProtocolSpec) -> list[str]:
         out += [
             "",
             f"/** Read {m.name} from its {m.payload_size}-byte payload. */",
-            f"static inline void oolglove_{m.name}_unpack(const uint8_t *payload, {T} *msg)",
+            *_signature(
+                "void", f"oolglove_{m.name}_unpack", ["const uint8_t *payload", f"{T} *msg"]
+            ),
             "{",
         ]
         if not m.fields:
@@ -495,7 +529,7 @@ def _gen_codecs(spec: ProtocolSpec) -> list[str]:
         for f in m.fields:
             if f.enum:
                 vals = sorted(spec.enums[f.enum].values.values())
-                checks.append("(" + " || ".join(f"msg->{f.name} == {v}u" for v in vals) + ")")
+                checks.append(_enum_check(f"msg->{f.name}", vals))
         if checks:
             out.append("    return " + "\n        && ".join(checks) + ";")
         else:
@@ -509,9 +543,11 @@ def _gen_codecs(spec: ProtocolSpec) -> list[str]:
             f" *  seq. Returns the bytes written ({frame_wire_bytes(spec, m)}), or 0 if out_cap is"
             " too small",
             " *  or an enum field holds an undefined value. */",
-            f"static inline size_t oolglove_{m.name}_encode(const {T} *msg, uint16_t seq,"
-            " uint8_t *out,",
-            f"{' ' * (len(f'static inline size_t oolglove_{m.name}_encode('))}size_t out_cap)",
+            *_signature(
+                "size_t",
+                f"oolglove_{m.name}_encode",
+                [f"const {T} *msg", "uint16_t seq", "uint8_t *out", "size_t out_cap"],
+            ),
             "{",
         ]
         if m.fields:
@@ -526,9 +562,8 @@ def _gen_codecs(spec: ProtocolSpec) -> list[str]:
         else:
             out.append(f"    oolglove_{m.name}_pack(msg, NULL);")
         out += [
-            f"    return oolglove_encode_frame(OOLGLOVE_MSG_{N}, seq, {payload_arg}, "
-            f"OOLGLOVE_{N}_PAYLOAD_SIZE, out,",
-            "                                 out_cap);",
+            f"    return oolglove_encode_frame(OOLGLOVE_MSG_{N}, seq, {payload_arg},",
+            f"                                 OOLGLOVE_{N}_PAYLOAD_SIZE, out, out_cap);",
             "}",
         ]
     # generic encode / unpack dispatch
@@ -544,7 +579,7 @@ def _gen_codecs(spec: ProtocolSpec) -> list[str]:
     ]
     for m in spec.messages:
         out.append(
-            f"    case OOLGLOVE_MSG_{m.name.upper()}: return oolglove_{m.name}_encode("
+            f"    case OOLGLOVE_MSG_{m.name.upper()}:\n        return oolglove_{m.name}_encode("
             f"&msg->u.{m.name}, msg->seq, out, out_cap);"
         )
     out += [
@@ -569,8 +604,8 @@ def _gen_codecs(spec: ProtocolSpec) -> list[str]:
             "            return OOLGLOVE_ERR_LENGTH;",
             "        }",
             f"        oolglove_{m.name}_unpack(payload, &out->u.{m.name});",
-            f"        return oolglove_{m.name}_valid(&out->u.{m.name}) ? OOLGLOVE_OK"
-            " : OOLGLOVE_ERR_FIELD_VALUE;",
+            f"        return oolglove_{m.name}_valid(&out->u.{m.name})",
+            "            ? OOLGLOVE_OK : OOLGLOVE_ERR_FIELD_VALUE;",
         ]
     out += [
         "    default:",

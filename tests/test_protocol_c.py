@@ -282,6 +282,10 @@ def test_header_is_standalone_c99(build):
     code = re.sub(r"/\*.*?\*/", "", header, flags=re.S)
     for banned in ("malloc", "free(", "printf", "float", "double"):
         assert banned not in code, banned
+    # endian independence: no multi-byte loads or stores through casted pointers, and memcpy
+    # only moves the byte payload into the frame
+    assert not re.search(r"\(\s*(const\s+)?u?int(16|32)_t\s*\*\s*\)", code)
+    assert code.count("memcpy(") == 1
     src = build["dir"] / "only_header.c"
     src.write_text('#include "oolglove_protocol.h"\n#include "oolglove_protocol.h"\n')
     built = subprocess.run(
