@@ -64,7 +64,9 @@ DEFAULT_SENSOR_HEIGHT = 0.007
 DEFAULT_HAND_SENSOR_HEIGHT = 0.015
 #: Tolerance (metres) on the middle MCP lying on H's +x axis (that is how H is defined).
 MIDDLE_MCP_AXIS_TOL = 2e-3
-_UNIT_TOL = 1e-6
+#: Accepted |norm - 1| of a stored quaternion (4-decimal hand-written values pass); it is
+#: renormalised on load.
+_UNIT_TOL = 1e-3
 
 
 class ProfileError(ValueError):
@@ -228,6 +230,8 @@ class ImuMount:
         n = math.sqrt(sum(v * v for v in q))
         if abs(n - 1.0) > _UNIT_TOL:
             raise ProfileError(f"{p}.q_segment_sensor: not a unit quaternion (norm {n:.9f})")
+        if abs(n - 1.0) > 1e-12:
+            q = tuple(v / n for v in q)
         object.__setattr__(self, "q_segment_sensor", q)
         object.__setattr__(self, "gyro_bias", _vec(self.gyro_bias, 3, f"{p}.gyro_bias"))
         object.__setattr__(self, "accel_bias", _vec(self.accel_bias, 3, f"{p}.accel_bias"))

@@ -207,3 +207,11 @@ def test_migration_hook(monkeypatch):
     assert out == {"version": 2, "migrated": True}
     with pytest.raises(ProfileError, match="newer"):
         migrate({"version": 3})
+
+
+def test_rounded_quaternion_is_accepted_and_normalised():
+    d = copy.deepcopy(MINIMAL)
+    d["imus"][1]["q_segment_sensor"] = [0.7071, 0.7071, 0.0, 0.0]
+    p = CalibrationProfile.from_dict(d)
+    assert np.linalg.norm(p.imu(1).q_segment_sensor) == pytest.approx(1.0, abs=1e-15)
+    assert CalibrationProfile.from_dict(p.to_dict()) == p
