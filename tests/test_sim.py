@@ -255,3 +255,17 @@ def test_pinch_closes_thumb_and_index():
     r = simulate("pinch", duration_s=12.0, imu="ideal", realism="realistic", seed=0)
     d = np.linalg.norm(r.keypoints[:, 4] - r.keypoints[:, 8], axis=-1)
     assert d.min() < 0.025 and d.max() > 0.05
+
+
+def test_interleaved_streams_are_independent():
+    sim = Simulator("grasp", imu="bmi270", seed=3, link=LinkModel(stale_prob=0.05))
+    a, b = sim.stream(500, 3000), sim.stream(700, 3000)
+    pa, pb = [], []
+    for x, y in zip(a, b, strict=False):
+        pa.append(x)
+        pb.append(y)
+    pa.extend(a)
+    pb.extend(b)
+    ra, rb = SimResult.concatenate(pa), SimResult.concatenate(pb)
+    np.testing.assert_array_equal(ra.gyro, rb.gyro)
+    np.testing.assert_array_equal(ra.gyro, sim.run(15.0).gyro)

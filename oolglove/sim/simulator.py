@@ -7,6 +7,7 @@ random streams, so the output is identical however it is chunked or consumed.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
@@ -173,15 +174,8 @@ class Simulator:
                      for i, m in enumerate(self.true_hand.profile.imus))  # fmt: skip
         #: The hand and sensors actually simulated.
         self.true_profile = replace(self.true_hand.profile, imus=imus)
-        self._reset()
 
-    def _reset(self) -> None:
-        self._block_idx = 0
-        self._last: dict[str, np.ndarray] | None = None
-        self.errors._ba = self.errors.accel_bias0.copy()
-        self.errors._bg = self.errors.gyro_bias0.copy()
-
-    def _make_block(self, b: int) -> SimResult:
+    def _make_block(self, b: int, st: _StreamState) -> SimResult:
         k = np.arange(b * BLOCK, (b + 1) * BLOCK)
         t = k / self.rate_hz
         lk = self.link
@@ -190,7 +184,7 @@ class Simulator:
         if lk.sample_jitter_s > 0:
             t_true = t_true + rng_t.normal(0.0, lk.sample_jitter_s, t.shape)
         tr: Truth = self.glove.truth(t_true)
-        meas = self.errors.apply(tr.accel, tr.gyro, np.random.default_rng([self.seed, 6, b]))
+        meas = st.errors.apply(tr.accel, tr.gyro, np.random.default_rng([self.seed, 6, b]))
         status = np.full((BLOCK, 6), STATUS_PRESENT, np.uint8)
         status[meas["saturated"]] |= STATUS_SATURATED
         keys = ("accel", "gyro", "accel_counts", "gyro_counts")
@@ -198,9 +192,9 @@ class Simulator:
             stale = rng_t.random((BLOCK, 6)) < lk.stale_prob
             if b == 0:
                 stale[0] = False
-            self._fill_stale(meas, stale, keys)
+            _fill_stale(meas, stale, keys, st.last)
             status[stale] = STATUS_PRESENT | STATUS_STALE
-        self._last = {key: meas[key][-1].copy() for key in keys}
+        st.last = {key: meas[key][-1].copy() for key in keys}
         if lk.absent:
             ab = list(lk.absent)
             status[:, ab] = 0
@@ -234,21 +228,12 @@ class Simulator:
             rate_hz=self.rate_hz,
         )
 
-    def _fill_stale(self, meas: dict, stale: np.ndarray, keys: tuple[str, ...]) -> None:
-        idx = np.where(stale, 0, np.arange(1, BLOCK + 1)[:, None])  # 0 = the carried sample
-        idx = np.maximum.accumulate(idx, axis=0)
-        for key in keys:
-            v = meas[key]
-            prev = self._last[key] if self._last is not None else v[0]
-            ext = np.concatenate([prev[None], v], axis=0)
-            meas[key] = np.take_along_axis(ext, idx[..., None], axis=0)
-
     def stream(self, chunk_samples: int = 200, n_samples: int | None = None) -> Iterator[SimResult]:
         """Yield consecutive :class:`SimResult` chunks of ``chunk_samples`` from the start
         (the last may be shorter); forever if ``n_samples`` is None."""
         if chunk_samples < 1:
             raise ValueError("chunk_samples: must be >= 1")
-        self._reset()
+        st = _StreamState(copy.deepcopy(self.errors))
         buf: list[SimResult] = []
         have = 0
         done = 0
@@ -256,7 +241,7 @@ class Simulator:
         while n_samples is None or done < n_samples:
             want = chunk_samples if n_samples is None else min(chunk_samples, n_samples - done)
             while have < want:
-                blk = self._make_block(b)
+                blk = self._make_block(b, st)
                 b += 1
                 buf.append(blk)
                 have += len(blk)
@@ -297,6 +282,25 @@ class Simulator:
         if n < 1:
             raise ValueError(f"duration_s: too short ({duration_s} s)")
         return SimResult.concatenate(list(self.stream(BLOCK, n)))
+
+
+def _fill_stale(meas: dict, stale: np.ndarray, keys: tuple[str, ...], last: dict | None) -> None:
+    """Replace stale (sample, module) entries by the module's previous sample."""
+    idx = np.where(stale, 0, np.arange(1, BLOCK + 1)[:, None])  # 0 = the carried sample
+    idx = np.maximum.accumulate(idx, axis=0)
+    for key in keys:
+        v = meas[key]
+        prev = last[key] if last is not None else v[0]
+        ext = np.concatenate([prev[None], v], axis=0)
+        meas[key] = np.take_along_axis(ext, idx[..., None], axis=0)
+
+
+@dataclass
+class _StreamState:
+    """Per-stream mutable state: the error model (bias walk) and the last sample."""
+
+    errors: ImuErrorModel
+    last: dict | None = None
 
 
 class TruthSource:
