@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -261,11 +263,9 @@ def test_interleaved_streams_are_independent():
     sim = Simulator("grasp", imu="bmi270", seed=3, link=LinkModel(stale_prob=0.05))
     a, b = sim.stream(500, 3000), sim.stream(700, 3000)
     pa, pb = [], []
-    for x, y in zip(a, b, strict=False):
-        pa.append(x)
-        pb.append(y)
-    pa.extend(a)
-    pb.extend(b)
+    for x, y in itertools.zip_longest(a, b):
+        pa += [x] if x is not None else []
+        pb += [y] if y is not None else []
     ra, rb = SimResult.concatenate(pa), SimResult.concatenate(pb)
     np.testing.assert_array_equal(ra.gyro, rb.gyro)
     np.testing.assert_array_equal(ra.gyro, sim.run(15.0).gyro)
