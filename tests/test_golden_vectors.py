@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import pytest
+from cobs import cobs
+from crc32c import crc32c
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import firmware_protocol as fp
 from firmware_protocol import vectors
@@ -84,3 +88,12 @@ def test_python_rejects_negative_vector(vector):
     assert decoder.feed(frame) == []
     assert getattr(decoder.counters, COUNTERS[vector["error"]]) == 1
     assert decoder.counters.bad_frames == 1
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=800))
+def test_reference_encoder_matches_libraries(data):
+    """The independent oracle in vectors.py agrees with the `cobs` and `crc32c` packages."""
+    assert vectors.ref_cobs_encode(data) == cobs.encode(data)
+    assert vectors.ref_cobs_decode(cobs.encode(data)) == data
+    assert vectors.ref_crc32c(data) == crc32c(data)
