@@ -35,15 +35,16 @@ field-element boundaries (so no value is split and the DBC can decode each segme
 frame of a message has the length of its longest segment (shorter ones zero-padded). Ack
 and every command fit one segment; pong, device_info and device_status take 2-4.
 
-Reassembly (`CanDecoder`): frames are grouped per node by (kind, seq tag), in any order.
-A message is delivered when all its frames are there and, for samples, the CRC matches.
-A frame whose slot is already filled with other bytes ends that group (``conflicts``,
-never a mixed sample); an identical frame is a duplicate (``duplicate_frames``). A group
-still incomplete after ``window_frames`` further frames of its node (or ``max_age_s`` of
-frame time) is dropped and counted (``incomplete``): an incomplete sample is never
-delivered (partial delivery would bypass the CRC that rules out mixing; the fusion treats a
-missing sample as a gap, as on the serial link). Firmware should transmit the frames of a
-message in id order through a transmit FIFO; the decoder tolerates any order anyway.
+Reassembly (`CanDecoder`): frames are grouped per node by (kind, seq tag), in any order. A
+message is delivered when all its frames are there and, for samples, the CRC matches. A
+frame whose slot is already filled with other bytes ends that group (``conflicts``, never a
+mixed sample); an identical frame is a duplicate (``duplicate_frames``). A group still
+incomplete after ``window_frames`` (64) further frames or ``window_messages`` (8) delivered
+messages of its node, or ``max_age_s`` (0.5 s) of frame time, is dropped and counted
+(``incomplete``): an incomplete sample is never delivered (partial delivery would bypass the
+CRC that rules out mixing; the fusion treats a missing sample as a gap, as on the serial
+link). Firmware should transmit the frames of a message in id order through a transmit FIFO;
+the decoder tolerates any order anyway.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ from __future__ import annotations
 import enum
 import math
 import struct
+from collections import OrderedDict
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from typing import NamedTuple
@@ -74,6 +76,7 @@ SEQ_MODULO = 1 << 16
 SEQ_WINDOW = 64
 RESYNC_AFTER = 4
 TAG_MASK = 0xFFF
+DONE_MEMORY = 32  # completed groups remembered per node, to recognise repeated frames
 FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
 MODULE_NAMES = ("hand", "thumb", "index", "middle", "ring", "little")
 
@@ -360,6 +363,7 @@ class _Group:
     needed: int
     born_frame: int
     born_time: float | None
+    born_delivered: int
     frames: dict[int, CanFrame] = field(default_factory=dict)
 
 
@@ -437,7 +441,9 @@ class _NodeState:
     def __init__(self) -> None:
         self.groups: dict[tuple, _Group] = {}
         self.frames = 0
+        self.delivered = 0
         self.seq = _SeqTracker()
+        self.done: OrderedDict[tuple, dict[int, bytes]] = OrderedDict()  # recently completed
 
 
 class CanDecoder:
@@ -447,7 +453,9 @@ class CanDecoder:
         interleaved gloves never mix).
     direction: "device_to_host" (a host), "host_to_device" (a device), or None.
     window_frames: a group still incomplete after this many further frames of its node is
-        dropped (default 64, about 5 classical samples).
+        dropped (default 64, about 5 classical samples) ...
+    window_messages: ... or after this many messages of its node were delivered (default
+        8: about 8 samples on CAN FD) ...
     max_age_s: ... or after this many seconds of frame time, when `feed` is given
         timestamps (default 0.5 s).
 
@@ -463,6 +471,7 @@ class CanDecoder:
         direction: str | None = "device_to_host",
         *,
         window_frames: int = 64,
+        window_messages: int = 8,
         max_age_s: float = 0.5,
     ) -> None:
         if direction not in (None, "device_to_host", "host_to_device"):
@@ -474,6 +483,7 @@ class CanDecoder:
         self.node = node
         self.direction = direction
         self.window_frames = window_frames
+        self.window_messages = window_messages
         self.max_age_s = max_age_s
         self.counters = CanDecoderCounters()
         self._nodes: dict[int, _NodeState] = {}
@@ -539,7 +549,12 @@ class CanDecoder:
             return []
         key, index, needed = parsed
         g = st.groups.get(key)
-        if g is not None:
+        if g is None:
+            done = st.done.get(key)
+            if done is not None and done.get(index) == data:
+                c.duplicate_frames += 1  # a repeat of a frame of a completed message
+                return []
+        else:
             old = g.parts.get(index)
             if old is not None:
                 if old == data:
@@ -548,18 +563,22 @@ class CanDecoder:
                 c.conflicts += 1
                 g = None
         if g is None:
-            g = st.groups[key] = _Group({}, needed, st.frames, timestamp)
+            g = st.groups[key] = _Group({}, needed, st.frames, timestamp, st.delivered)
         g.parts[index] = data
         g.frames[index] = CanFrame(cid, data, is_fd)
         if len(g.parts) < g.needed:
             return []
         del st.groups[key]
+        st.done[key] = g.parts
+        if len(st.done) > DONE_MEMORY:
+            st.done.popitem(last=False)
         msg = self._assemble(key, g)
         if msg is None:
             return []
         if not st.seq.accept(msg.seq, isinstance(msg, ImuSample), c):
             return []
         c.frames_ok += 1
+        st.delivered += 1
         raw = frames_to_bytes(g.frames[i] for i in sorted(g.frames))
         return [(msg, raw)]
 
@@ -615,10 +634,12 @@ class CanDecoder:
         if not st.groups:
             return
         limit = st.frames - self.window_frames
+        done = st.delivered - self.window_messages
         for key in [
             k
             for k, g in st.groups.items()
             if g.born_frame < limit
+            or g.born_delivered < done
             or (now is not None and g.born_time is not None and now - g.born_time > self.max_age_s)
         ]:
             del st.groups[key]
@@ -951,8 +972,9 @@ def describe_markdown() -> str:
         "are in and, for samples, the CRC matches (so two samples are never mixed). A frame "
         "that claims a filled slot with other bytes drops the group (`conflicts`); an identical "
         "one is ignored (`duplicate_frames`). A group still incomplete after 64 further frames "
-        "of its node, or 0.5 s, is dropped and counted (`incomplete`): incomplete samples are "
-        "never delivered, a lost frame costs its sample, as on the serial link. Samples come "
+        "or 8 delivered messages of its node, or 0.5 s, is dropped and counted (`incomplete`): "
+        "incomplete samples are never delivered, a lost frame costs its sample, as on the "
+        "serial link. Samples come "
         "out in increasing seq; the seq counter (shared by all message types) counts lost, "
         "duplicated and late messages as the serial decoder does. Firmware should send a "
         "message's frames in id order through a transmit FIFO.",
