@@ -169,3 +169,24 @@ def test_keypoints_fast_path_equals_fk(shape):
     R, p2 = k.points_on_segments(q, SEGMENT_NAMES, np.full((16, 3), 0.01))
     np.testing.assert_allclose(p, p2, atol=1e-15)
     np.testing.assert_allclose(rotations.to_matrix(qs), R, atol=1e-14)
+
+
+def test_numpy_equals_pinocchio_on_a_perturbed_hand():
+    from oolglove.sim.truehand import TrueHand
+
+    for side in ("right", "left"):
+        prof = TrueHand(CalibrationProfile.default(side), "realistic", seed=11).profile
+        k, hm = HandKinematics.from_profile(prof), HandModel(prof)
+        hu = load_urdf(prof, to_urdf(prof))
+        for q in np.random.default_rng(5).uniform(JOINT_LOWER, JOINT_UPPER, size=(10, 20)):
+            np.testing.assert_allclose(hm.fk(q)[0], k.keypoints(q), atol=1e-14)
+            np.testing.assert_allclose(hu.fk(q)[0], k.keypoints(q), atol=1e-12)
+
+
+def test_import_hand_does_not_load_pinocchio():
+    import subprocess
+    import sys
+
+    code = "import sys, oolglove.hand, oolglove.sim; print('pinocchio' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

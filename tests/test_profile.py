@@ -7,6 +7,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from oolglove.profile import (
     MIGRATIONS,
@@ -215,3 +217,28 @@ def test_rounded_quaternion_is_accepted_and_normalised():
     p = CalibrationProfile.from_dict(d)
     assert np.linalg.norm(p.imu(1).q_segment_sensor) == pytest.approx(1.0, abs=1e-15)
     assert CalibrationProfile.from_dict(p.to_dict()) == p
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    scale=st.floats(0.7, 1.3),
+    dy=st.floats(-0.004, 0.004),
+    rv=st.tuples(*[st.floats(-3.0, 3.0)] * 3),
+    bias=st.tuples(*[st.floats(-0.5, 0.5)] * 3),
+    side=st.sampled_from(["right", "left"]),
+)
+def test_round_trip_property(scale, dy, rv, bias, side):
+    from oolglove import rotations
+
+    base = CalibrationProfile.default(side)
+    g = base.geometry
+    geom = HandGeometry(
+        {f: (x * scale, y + (dy if f != "middle" else 0.0), z)
+         for f, (x, y, z) in g.mcp_positions.items()},
+        g.thumb_cmc,
+        {c: tuple(v * scale for v in ls) for c, ls in g.bone_lengths.items()},
+    )  # fmt: skip
+    q = tuple(rotations.from_rotvec(np.array(rv)))
+    imus = [ImuMount(m.index, m.segment, q, bias, bias, (1.01, 0.99, 1.0)) for m in base.imus]
+    p = CalibrationProfile(side, geom, imus, coupling=Coupling(thumb_ip_mcp_ratio=0.7))
+    assert CalibrationProfile.from_dict(json.loads(p.to_json())) == p
