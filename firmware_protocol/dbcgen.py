@@ -197,7 +197,29 @@ def build_database(nodes: dict[str, int] = NODES):
             )
     node_list = [Node(HOST)] + [Node(f"Glove_{p}") for p in nodes]
     assert set(FUNCTION_TYPE.values()) == set(SEGMENT_LAYOUTS)
-    return Database(messages=messages, nodes=node_list, version=f"oolglove {spec.version}")
+    return Database(
+        messages=messages,
+        nodes=node_list,
+        version=f"oolglove {spec.version}",
+        dbc_specifics=_fd_bus_specifics(),
+    )
+
+
+def _fd_bus_specifics():
+    """DBC attributes marking the bus as CAN FD, so FD messages get VFrameFormat."""
+    from collections import OrderedDict
+
+    from cantools.database.can.formats.dbc import (
+        DbcAttribute,
+        DbcAttributeDefinition,
+        DbcSpecifics,
+    )
+
+    bus_type = DbcAttributeDefinition("BusType", default_value="CAN", kind=None, type_name="STRING")
+    return DbcSpecifics(
+        attributes=OrderedDict(BusType=DbcAttribute("CAN FD", bus_type)),
+        attribute_definitions=OrderedDict(BusType=bus_type),
+    )
 
 
 def dbc_text(nodes: dict[str, int] = NODES) -> str:
