@@ -522,3 +522,52 @@ def test_doc_c_example_compiles(build):
         cwd=build["dir"],
     )
     assert built.returncode == 0, built.stderr
+
+
+BIG_ENDIAN_TOOLCHAINS = [
+    ("s390x-linux-gnu-gcc", "qemu-s390x"),
+    ("powerpc-linux-gnu-gcc", "qemu-ppc"),
+    ("mips-linux-gnu-gcc", "qemu-mips"),
+]
+
+
+def _big_endian_toolchain() -> tuple[str, str] | None:
+    for cc, emu in BIG_ENDIAN_TOOLCHAINS:
+        if shutil.which(cc) and shutil.which(emu):
+            return shutil.which(cc), shutil.which(emu)
+    return None
+
+
+@pytest.mark.skipif(
+    _big_endian_toolchain() is None,
+    reason="no big-endian cross gcc + qemu-user (e.g. apt install gcc-s390x-linux-gnu "
+    "libc6-dev-s390x-cross qemu-user)",
+)
+def test_big_endian_target(build):
+    """The same driver, cross-compiled for a big-endian CPU and run under qemu-user, passes
+    the golden vectors and agrees with Python on a corrupted stream."""
+    cc, emu = _big_endian_toolchain()
+    exe = build["dir"] / "driver_big_endian"
+    built = subprocess.run(
+        [cc, *STRICT, "-O2", "-static", "-I", str(build["dir"]), str(DRIVER), "-o", str(exe)],
+        capture_output=True,
+        text=True,
+    )
+    assert built.returncode == 0, built.stderr
+    probe = build["dir"] / "endian.c"
+    probe.write_text("int main(void) { unsigned x = 1; return *(unsigned char *)&x; }\n")
+    subprocess.run([cc, "-static", str(probe), "-o", str(build["dir"] / "endian")], check=True)
+    assert subprocess.run([emu, str(build["dir"] / "endian")]).returncode == 0  # big-endian
+    wrapped = build["dir"] / "driver_be.sh"
+    wrapped.write_text(f'#!/bin/sh\nexec "{emu}" "{exe}" "$@"\n')
+    wrapped.chmod(0o755)
+    big = {"dir": build["dir"], "bin": {"be": wrapped}}
+    expected = f"PASS {1 + len(GOLDEN['vectors']) + len(GOLDEN['negative']) + 1}"
+    assert run(big, "golden", [], "be") == [expected]
+    data = _stream_with_corruption(7)
+    chunks = [data[i : i + 200].hex() for i in range(0, len(data), 200)]
+    assert run(big, "stream", chunks, "be") == run(build, "stream", chunks)
+    frames = [bytes.fromhex(v["frame_hex"]) for v in GOLDEN["vectors"] + GOLDEN["negative"]]
+    assert run(big, "decode", [f.hex() for f in frames], "be") == [
+        py_decode_line(f) for f in frames
+    ]
