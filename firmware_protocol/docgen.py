@@ -549,7 +549,9 @@ def _c_header(spec: ProtocolSpec) -> list[str]:
         "AddressSanitizer/UBSan, must reproduce every golden vector byte for byte, decode "
         "them to the same fields, reject every negative vector with its error code, agree "
         "with the Python codec on random messages and damaged frames, and its accumulator "
-        "must match `StreamDecoder` on a corrupted stream.",
+        "must match `StreamDecoder` on a corrupted stream; where a big-endian cross compiler "
+        "and qemu-user are installed (s390x, PowerPC or MIPS) the golden vectors also run on "
+        "a big-endian CPU.",
         "",
     ]
 

@@ -4,7 +4,8 @@ The header is generated into a temporary directory and compiled once per module,
 with ``tests/c/driver.c`` and a generated ``driver_generated.h`` that embeds the golden
 vectors and per-message field accessors. Builds: gcc ``-std=c99 -Wall -Wextra -Werror
 -pedantic`` with ``-fsanitize=address,undefined`` where the toolchain supports it (bitwise
-CRC), and ``-O2 -DOOLGLOVE_CRC32C_TABLE`` (table CRC). Skipped only when gcc is missing.
+CRC), and ``-O2 -DOOLGLOVE_CRC32C_TABLE`` (table CRC). Skipped only when gcc is missing;
+the big-endian test also needs a cross gcc and qemu-user (s390x, PowerPC or MIPS).
 """
 
 from __future__ import annotations
