@@ -369,8 +369,9 @@ class SlcanEmulator:
             except (ValueError, IndexError):
                 return ERROR
             self.frames_from_host += 1
+            self._tx += b"Z\r" if c in "TRDB" else b"z\r"  # sent, then the glove answers
             self._send(self.glove.on_frame(frame, self.clock()))
-            return b"Z\r" if c in "TRDB" else b"z\r"
+            return b""
         self.commands.append(line)
         if c == "S" and len(line) == 2 and line[1] in "012345678":
             if self.channel_open:
