@@ -90,6 +90,10 @@ class TrackerParams:
     fusion: per-module orientation filter parameters.
     heading: relative-heading filter parameters.
     heading_correction: False gives the naive baseline (no drift correction).
+    flat_start: apply the flat-pose start rule (seed aligned headings, correct mount tilt
+        from the first frame's gravity readings). Default True.
+    align_max_deg: a module whose first gravity reading disagrees with the hand's by more
+        than this (deg) keeps its profile mount (the hand was not flat). Default 15.
     """
 
     sample_rate_hz: float = 200.0
@@ -97,6 +101,8 @@ class TrackerParams:
     fusion: OrientationParams | None = None
     heading: HeadingParams | None = None
     heading_correction: bool = True
+    flat_start: bool = True
+    align_max_deg: float = 15.0
 
 
 def _as_frame(name: str, x, shape: tuple[int, ...]) -> np.ndarray:
@@ -136,9 +142,7 @@ class HandTracker:
         self.params = params or TrackerParams()
         self.chains = ChainSetup.from_profile(profile)
         self.kinematics = HandKinematics.from_profile(profile)
-        self._q_seg_sensor = profile.q_segment_sensor()  # (6, 4)
-        self._q_sensor_seg = rotations.conjugate(self._q_seg_sensor)
-        self._R_sensor_seg = rotations.to_matrix(self._q_sensor_seg)  # (6, 3, 3)
+        self._q_seg_sensor_profile = profile.q_segment_sensor()  # (6, 4), S_i -> segment
         self._gyro_bias = np.array([m.gyro_bias for m in profile.imus])
         self._accel_bias = np.array([m.accel_bias for m in profile.imus])
         self._accel_scale = np.array([m.accel_scale for m in profile.imus])
@@ -147,6 +151,7 @@ class HandTracker:
     def reset(self) -> None:
         """Start again: the next frame is the start (see the start rule)."""
         p = self.params
+        self._set_mounts(self._q_seg_sensor_profile)
         period = 1.0 / p.sample_rate_hz
         self._filters = [OrientationEstimator(period, p.fusion) for _ in range(N_MODULES)]
         self._heading = HeadingFilter(p.heading)
@@ -202,12 +207,36 @@ class HandTracker:
         return tt, a, g, ok, sat_a, sat_g
 
     # ------------------------------------------------------------------ start rule
-    def _seed(self, accel_hand: np.ndarray) -> None:
-        """Seed every module for the flat pose from the hand module's gravity reading."""
-        up_H = rotations.rotate(self._q_seg_sensor[0], accel_hand)  # world up, in H
+    def _set_mounts(self, q_seg_sensor: np.ndarray) -> None:
+        self._q_seg_sensor = q_seg_sensor
+        self._q_sensor_seg = rotations.conjugate(q_seg_sensor)
+        self._R_sensor_seg = rotations.to_matrix(self._q_sensor_seg)  # (6, 3, 3)
+
+    def _seed(self, accel: np.ndarray, ok: np.ndarray) -> None:
+        """Apply the start rule to the first frame: accel (6, 3) m/s^2 (calibrated), ok (6,).
+
+        With ``flat_start``: modules whose gravity reading, seen through the profile's mount,
+        is within ``align_max_deg`` of the hand module's get their mount's tilt (rotation
+        about horizontal segment axes) corrected to agree with the hand, and every module is
+        seeded with its segment parallel to H, so relative headings start aligned.
+        """
+        up = np.array([0.0, 0.0, 1.0])
+        up_H = rotations.rotate(self._q_seg_sensor[0], accel[0])  # world up, in H
         if not np.linalg.norm(up_H) > 1e-6:
-            up_H = np.array([0.0, 0.0, 1.0])
-        q_WH = rotations.from_two_vectors(up_H, np.array([0.0, 0.0, 1.0]))
+            up_H = up
+        up_H = up_H / np.linalg.norm(up_H)
+        q_WH = rotations.from_two_vectors(up_H, up)
+        if self.params.flat_start:
+            mounts = self._q_seg_sensor.copy()
+            limit = np.radians(self.params.align_max_deg)
+            for i in range(1, N_MODULES):
+                if not ok[i] or not np.linalg.norm(accel[i]) > 1e-6:
+                    continue
+                up_seg = rotations.rotate(mounts[i], accel[i])
+                q_fix = rotations.from_two_vectors(up_seg, up_H)
+                if rotations.angle_between(q_fix, rotations.IDENTITY) <= limit:
+                    mounts[i] = rotations.normalize(rotations.multiply(q_fix, mounts[i]))
+            self._set_mounts(mounts)
         for i, f in enumerate(self._filters):
             f.set_orientation(rotations.normalize(rotations.multiply(q_WH, self._q_seg_sensor[i])))
 
@@ -216,11 +245,11 @@ class HandTracker:
         """Segment orientations R_W_seg (..., 6, 3, 3) from module orientations (..., 6, 4)."""
         return np.einsum("...mij,mjk->...mik", rotations.to_matrix(q_WS), self._R_sensor_seg)
 
-    def _solve(self, R_Wseg: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    def _solve(self, R_Wseg: np.ndarray, delta: np.ndarray, psi: np.ndarray) -> np.ndarray:
         """Joint angles (..., 20) rad from segment orientations (..., 6, 3, 3) and the chains'
-        heading corrections delta (..., 5) rad."""
+        heading and mount-yaw corrections delta, psi (..., 5) rad."""
         R_HW = np.swapaxes(R_Wseg[..., 0, :, :], -1, -2)
-        R_rel = np.einsum("...ij,...cjk->...cik", R_HW, correct(R_Wseg[..., 1:, :, :], delta))
+        R_rel = np.einsum("...ij,...cjk->...cik", R_HW, correct(R_Wseg[..., 1:, :, :], delta, psi))
         abd, beta, _twist = decompose(R_rel, self.chains.abd_sign)
         return joint_angles(self.chains, abd, beta)
 
@@ -262,7 +291,7 @@ class HandTracker:
             if not ok[0]:
                 self._t_last = t
                 return self._state(t, ok, sat_a | sat_g, hold=True)
-            self._seed(a[0])
+            self._seed(a, ok)
             self._t_start = t
         self._t_last = t
         q_WS = np.empty((N_MODULES, 4))
@@ -275,7 +304,7 @@ class HandTracker:
         if self.params.heading_correction and self._heading.due(t):
             ev = evidence(R_Wseg[0], R_Wseg[1:], self.chains.abd_sign)
             self._heading_step(t, ev, ok)
-        q = self._solve(R_Wseg, self._heading.delta)
+        q = self._solve(R_Wseg, self._heading.delta, self._heading.psi)
         q = np.where(np.repeat(ok[1:], 4), q, self._q)
         self._q = q
         self._q_WH = rotations.multiply(q_WS[0], self._q_sensor_seg[0])
@@ -283,12 +312,8 @@ class HandTracker:
         return self._state(t, ok, sat_a | sat_g)
 
     def _heading_step(self, t: float, ev, ok: np.ndarray) -> None:
-        phi, amp, s, abd0, slope = (np.asarray(e, float).tolist() for e in ev)
-        if not ok[1:].all():  # a missing module gives no evidence for its chain
-            for c in np.flatnonzero(~ok[1:]):
-                amp[c] = 0.0
-                slope[c] = 0.0
-        self._heading.step(t, phi, amp, s, abd0, slope)
+        """One heading-filter step from evidence (nine (5,) arrays); missing modules give none."""
+        self._heading.step(t, [np.asarray(e, float).tolist() for e in ev], ok[1:].tolist())
 
     def _state(self, t: float, ok, sat, hold: bool = False) -> HandState:
         self._seq += 1
@@ -334,7 +359,7 @@ class HandTracker:
             present_hand = np.flatnonzero(ok[:, 0])
             start = int(present_hand[0]) if present_hand.size else n
             if start < n:
-                self._seed(a[start, 0])
+                self._seed(a[start], ok[start])
                 self._t_start = float(tt[start])
         q_WS = np.full((n, N_MODULES, 4), np.nan)
         for i, f in enumerate(self._filters):
@@ -347,6 +372,7 @@ class HandTracker:
         q_WH = rotations.multiply(q_WS[:, 0], self._q_sensor_seg[0])
         # heading filter: the same update times as update(), evidence in one vectorised pass
         delta = np.empty((n, 5))
+        psi = np.empty((n, 5))
         solved = np.zeros(n, bool)
         solved[start:] = ok[start:, 0]
         hf = self._heading
@@ -354,13 +380,13 @@ class HandTracker:
         if len(due):
             ev = evidence(R_Wseg[due, 0], R_Wseg[due, 1:], self.chains.abd_sign)
             bounds = [*due.tolist(), n]
-            delta[: bounds[0]] = hf.delta
+            delta[: bounds[0]], psi[: bounds[0]] = hf.delta, hf.psi
             for j, k in enumerate(due.tolist()):
                 self._heading_step(float(tt[k]), [e[j] for e in ev], ok[k])
-                delta[k : bounds[j + 1]] = hf.delta
+                delta[k : bounds[j + 1]], psi[k : bounds[j + 1]] = hf.delta, hf.psi
         else:
-            delta[:] = hf.delta
-        q = self._solve(R_Wseg, delta)
+            delta[:], psi[:] = hf.delta, hf.psi
+        q = self._solve(R_Wseg, delta, psi)
         # hold: missing chains keep their last angles; missing hand holds the whole frame
         chain_ok = np.repeat(solved[:, None] & ok[:, 1:], 4, axis=1)  # (n, 20)
         out_q[:] = _hold(q, chain_ok, self._q)

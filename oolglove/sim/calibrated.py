@@ -1,11 +1,12 @@
 """What a calibration would hand the tracker for a simulated glove.
 
-A real glove is used with a calibrated profile: its sensor biases and scales are measured
-(``oolglove calibrate``), its geometry is an estimate. `calibrated_profile` models that for
-a simulated session: the nominal geometry and mounts the simulator was given, with each IMU's
-turn-on biases and accelerometer scales as the simulator drew them plus a calibration
-residual. Benchmarks and tests use it so that tracker figures are not dominated by a 20 mg
-accelerometer offset that any calibration removes.
+A real glove is used with a calibrated profile (``oolglove calibrate``): sensor biases and
+scales are measured, mounts and geometry are estimated, each with some residual error.
+`calibrated_profile` models that for a simulated session: it starts from the hand and
+sensors the simulator actually used (``SimResult.true_profile``) and adds a calibration
+residual drawn from `CalibrationResidual`. Benchmarks and tests use it so that tracker
+figures are not dominated by, say, a 20 mg accelerometer offset that any calibration removes,
+while the geometry and mounts the tracker assumes still differ from the truth.
 """
 
 from __future__ import annotations
@@ -14,43 +15,76 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from oolglove.profile import CalibrationProfile
+from oolglove import rotations
+from oolglove.profile import CalibrationProfile, HandGeometry
 
 
 @dataclass(frozen=True)
 class CalibrationResidual:
-    """Errors left after calibrating the sensors (1 sigma, per axis).
+    """Errors left after calibration (1 sigma, per axis or per value).
 
-    accel_bias: m/s^2. Default 0.01 m/s^2 (about 1 mg).
-    gyro_bias: rad/s. Default 3.5e-4 rad/s (0.02 deg/s, a 10 s still capture).
+    accel_bias: m/s^2. Default 0.01 (about 1 mg).
+    gyro_bias: rad/s. Default 3.5e-4 (0.02 deg/s, a 10 s still capture).
     accel_scale: fraction. Default 0.001.
+    bone_length: fraction of each bone length. Default 0.02.
+    position: MCP / thumb CMC positions, m. Default 0.001.
+    mount_deg: rotation of each module's q_segment_sensor, deg per axis. Default 1.0.
     """
 
     accel_bias: float = 0.01
     gyro_bias: float = 3.5e-4
     accel_scale: float = 0.001
+    bone_length: float = 0.02
+    position: float = 0.001
+    mount_deg: float = 1.0
+
+    @classmethod
+    def sensors_only(cls) -> CalibrationResidual:
+        """Sensor residuals only: geometry and mounts exactly the true ones."""
+        return cls(bone_length=0.0, position=0.0, mount_deg=0.0)
 
 
 def calibrated_profile(
-    nominal: CalibrationProfile,
     true_profile: CalibrationProfile,
     residual: CalibrationResidual | None = None,
     seed: int = 0,
 ) -> CalibrationProfile:
-    """``nominal``'s geometry and mounts with ``true_profile``'s sensor biases and scales
-    (the simulator's ``SimResult.true_profile``) plus a random calibration residual."""
+    """The profile a calibration would estimate for the simulated ``true_profile``
+    (``SimResult.true_profile``): its values plus a random ``residual``."""
     res = residual or CalibrationResidual()
     rng = np.random.default_rng([seed, 77])
+    g = true_profile.geometry
+    middle_y = g.mcp_positions["middle"][1]
+
+    def moved(p, keep_yz=False):
+        d = rng.normal(0.0, res.position, 3)
+        if keep_yz:  # the middle MCP defines H's x axis: it stays on it
+            d[1:] = 0.0
+        return tuple(np.asarray(p) + d)
+
+    geometry = HandGeometry(
+        {f: moved(p, keep_yz=f == "middle" and abs(middle_y) < 1e-12)
+         for f, p in g.mcp_positions.items()},
+        moved(g.thumb_cmc),
+        {c: tuple(np.asarray(v) * (1.0 + rng.normal(0.0, res.bone_length, 3)))
+         for c, v in g.bone_lengths.items()},
+    )  # fmt: skip
     imus = []
-    for m, true in zip(nominal.imus, true_profile.imus, strict=True):
+    for m in true_profile.imus:
+        q = np.asarray(m.q_segment_sensor)
+        if res.mount_deg > 0:
+            err = rotations.from_rotvec(rng.normal(0.0, np.radians(res.mount_deg), 3))
+            q = rotations.normalize(rotations.multiply(q, err))
         imus.append(
             replace(
                 m,
-                gyro_bias=tuple(np.asarray(true.gyro_bias) + rng.normal(0, res.gyro_bias, 3)),
-                accel_bias=tuple(np.asarray(true.accel_bias) + rng.normal(0, res.accel_bias, 3)),
+                q_segment_sensor=tuple(q),
+                position=None,
+                gyro_bias=tuple(np.asarray(m.gyro_bias) + rng.normal(0, res.gyro_bias, 3)),
+                accel_bias=tuple(np.asarray(m.accel_bias) + rng.normal(0, res.accel_bias, 3)),
                 accel_scale=tuple(
-                    np.asarray(true.accel_scale) * (1 + rng.normal(0, res.accel_scale, 3))
+                    np.asarray(m.accel_scale) * (1 + rng.normal(0, res.accel_scale, 3))
                 ),
             )
         )
-    return replace(nominal, imus=tuple(imus))
+    return replace(true_profile, geometry=geometry, imus=tuple(imus))

@@ -40,7 +40,8 @@ class ChainSetup:
 
     abd_sign (5,): sign of each chain's abduction axis in H.
     bone (5,): which bone (0, 1, 2) of its chain the chain's IMU is mounted on.
-    mcp_share (5,), dip_ratio (5,): coupling priors (thumb: thumb_mcp_share, thumb_ip_mcp_ratio).
+    mcp_share (5,): share of the first flexion joint in u (thumb: 1 - thumb_mcp_share).
+    dip_ratio (5,): third flexion / second flexion (thumb: thumb_ip_mcp_ratio).
     cumulative (5,): beta_bone = cumulative * u, the IMU bone's cumulative flexion per unit u.
     """
 
@@ -68,8 +69,8 @@ class ChainSetup:
                     f"so it must be on one of {segments}, got {segment!r}"
                 )
             bones.append(segments.index(segment))
-            if chain == "thumb":
-                shares.append(c.thumb_mcp_share)
+            if chain == "thumb":  # thumb_mcp_share is the share of its *second* flexion
+                shares.append(1.0 - c.thumb_mcp_share)
                 ratios.append(c.thumb_ip_mcp_ratio)
             else:
                 shares.append(c.mcp_share[chain])
