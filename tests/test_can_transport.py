@@ -13,6 +13,7 @@ import serial
 
 import firmware_protocol as fp
 from firmware_protocol import can as fcan
+from oolglove.emulator import slcan as slcan_mod
 from oolglove.emulator.core import DeviceConfig, DeviceCore
 from oolglove.emulator.faults import FaultConfig
 from oolglove.emulator.slcan import (
@@ -260,3 +261,12 @@ def test_socketcan_without_kernel_support_is_link_lost():
     del emu
     with open_transport("can://socketcan/vcan0", reconnect=False) as g:
         assert g.connected
+
+
+def test_run_slcan_emulator_prints_url():
+    import io
+
+    out = io.StringIO()
+    emu = slcan_mod.run_slcan_emulator(DeviceCore(DeviceConfig(side=fp.Side.LEFT)), 0.05, out=out)
+    assert "slcan://" in out.getvalue() and "node=1" in out.getvalue()
+    assert not emu.plugged and emu.frames_sent == 0

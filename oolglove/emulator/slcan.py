@@ -234,6 +234,11 @@ class SlcanEmulator:
     def plugged(self) -> bool:
         return self._master is not None
 
+    @property
+    def frames_sent(self) -> int:
+        """CAN frames written to the host (as `PtyEmulator.frames_sent` counts frames)."""
+        return self.frames_to_host
+
     def start(self) -> SlcanEmulator:
         now = self.clock()
         if self.faults.unplug_after_s is not None:
