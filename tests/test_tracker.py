@@ -1,0 +1,224 @@
+"""HandTracker: the DESIGN section 4 API, process == update, accuracy on the simulator,
+bad input, missing and saturated modules."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oolglove import CalibrationProfile, HandState, HandTracker, rotations
+from oolglove.fusion import OrientationParams
+from oolglove.hand import JOINT_NAMES, HandKinematics
+from oolglove.sim.calibrated import CalibrationResidual, calibrated_profile
+from oolglove.sim.simulator import simulate
+from oolglove.tracker import TrackerInputError, TrackerParams, TrackerStatus
+
+TIPS = [4, 8, 12, 16, 20]
+
+
+def _rms_mm(kp, truth):
+    err = np.linalg.norm(kp - truth, axis=-1)
+    return np.sqrt((err**2).mean(0)) * 1000.0  # (21,) mm
+
+
+@pytest.fixture(scope="module")
+def grasp_session():
+    r = simulate("grasp", 20.0, realism="follow_model", seed=3)
+    return r, calibrated_profile(r.true_profile, CalibrationResidual.sensors_only())
+
+
+def _static_frames(n, q_WH=rotations.IDENTITY, g=9.81):
+    up_S = rotations.rotate(rotations.conjugate(q_WH), np.array([0.0, 0.0, g]))
+    return np.arange(n) / 200.0, np.tile(up_S, (n, 6, 1)), np.zeros((n, 6, 3))
+
+
+def test_public_api_shapes_and_types():
+    tracker = HandTracker(CalibrationProfile.default("right"))
+    t, a, g = _static_frames(3)
+    state = tracker.update(t[0], a[0], g[0])
+    assert isinstance(state, HandState)
+    assert state.keypoints.shape == (21, 3)
+    assert state.joint_angles.shape == (20,)
+    assert list(state.joint_angle_dict()) == list(JOINT_NAMES)
+    assert state.hand_orientation.shape == (4,)
+    assert np.isclose(np.linalg.norm(state.hand_orientation), 1.0)
+    assert state.status & TrackerStatus.ALIGNING
+    kp = HandTracker(CalibrationProfile.default("right")).process(t, a, g)
+    assert kp.shape == (3, 21, 3)
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_still_flat_hand_gives_flat_pose(side):
+    profile = CalibrationProfile.default(side)
+    t, a, g = _static_frames(400)
+    kp = HandTracker(profile).process(t, a, g)
+    flat = HandKinematics.from_profile(profile).keypoints(np.zeros(20))
+    assert np.abs(kp[-1] - flat).max() < 1e-6
+    # DESIGN frames: +x toward the middle MCP, thumb on +y for a right hand
+    assert kp[-1, 9, 0] > 0.05
+    assert np.sign(kp[-1, 4, 1]) == (1 if side == "right" else -1)
+
+
+def test_tilted_still_hand_is_still_flat_in_hand_frame():
+    q_WH = rotations.from_axis_angle(np.array([1.0, 0.0, 0.0]), 0.6)
+    t, a, g = _static_frames(200, q_WH)
+    profile = CalibrationProfile.default("right")
+    state = None
+    tracker = HandTracker(profile)
+    for k in range(len(t)):
+        state = tracker.update(t[k], a[k], g[k])
+    assert np.abs(state.joint_angles).max() < 1e-6
+    # the reported hand orientation has the true tilt (heading is relative to the start)
+    assert np.degrees(rotations.angle_between(state.hand_orientation, q_WH)) < 0.1
+
+
+def test_process_equals_update(grasp_session):
+    r, profile = grasp_session
+    n = 1500
+    batch = HandTracker(profile).process_states(r.t[:n], r.accel[:n], r.gyro[:n])
+    tracker = HandTracker(profile)
+    states = [tracker.update(r.t[k], r.accel[k], r.gyro[k]) for k in range(n)]
+    np.testing.assert_allclose(batch["keypoints"], [s.keypoints for s in states], atol=1e-9)
+    np.testing.assert_allclose(batch["joint_angles"], [s.joint_angles for s in states],
+                               atol=1e-9)  # fmt: skip
+    assert batch["status"].tolist() == [int(s.status) for s in states]
+
+
+def test_process_in_chunks_equals_one_batch(grasp_session):
+    r, profile = grasp_session
+    whole = HandTracker(profile).process(r.t[:900], r.accel[:900], r.gyro[:900])
+    tracker = HandTracker(profile)
+    parts = [tracker.process(r.t[i : i + 300], r.accel[i : i + 300], r.gyro[i : i + 300])
+             for i in range(0, 900, 300)]  # fmt: skip
+    np.testing.assert_allclose(np.concatenate(parts), whole, atol=1e-9)
+
+
+def test_recovers_simulated_truth_follow_model(grasp_session):
+    r, profile = grasp_session
+    rms = _rms_mm(HandTracker(profile).process(r.t, r.accel, r.gyro), r.keypoints)
+    assert rms.mean() < 1.5, rms
+    assert rms[TIPS].mean() < 3.0, rms
+
+
+def test_ideal_imus_recover_truth_closely():
+    r = simulate("flex_extend", 10.0, realism="follow_model", imu="ideal", seed=4)
+    kp = HandTracker(r.true_profile).process(r.t, r.accel, r.gyro)
+    rms = _rms_mm(kp, r.keypoints)
+    assert rms.mean() < 0.5, rms
+
+
+def test_heading_correction_beats_naive_on_drifting_session():
+    # a gyro bias left uncorrected (0.17 deg/s, bias estimation off) makes the modules'
+    # headings drift apart; hand rotations make the drift observable to the joint constraint
+    r = simulate("typing", 40.0, realism="follow_model", seed=5, hand_motion="rotate")
+    profile = calibrated_profile(
+        r.true_profile, CalibrationResidual(gyro_bias=0.003, bone_length=0, position=0,
+                                            mount_deg=0)
+    )  # fmt: skip
+    fusion = OrientationParams(motion_bias_estimation=False, rest_bias_estimation=False)
+
+    def run(**kw):
+        tracker = HandTracker(profile, TrackerParams(fusion=fusion, **kw))
+        return _rms_mm(tracker.process(r.t, r.accel, r.gyro), r.keypoints).mean()
+
+    ours, naive = run(), run(heading_correction=False)
+    assert ours < 0.75 * naive, (ours, naive)
+
+
+def test_missing_module_holds_its_chain_and_flags():
+    r = simulate("flex_extend", 4.0, realism="follow_model", seed=6)
+    accel = r.accel.copy()
+    accel[300:400, 2] = np.nan  # index module drops out for 0.5 s
+    tracker = HandTracker(r.true_profile)
+    out = tracker.process_states(r.t, accel, r.gyro)
+    idx = slice(4, 8)  # index chain joints
+    assert np.all(out["joint_angles"][300:400, idx] == out["joint_angles"][299, idx])
+    assert np.all(out["status"][300:400] & TrackerStatus.MODULE_MISSING)
+    assert not np.any(out["status"][450:] & TrackerStatus.MODULE_MISSING)
+    assert np.isfinite(out["keypoints"]).all()
+    # the other chains keep moving
+    assert np.ptp(out["joint_angles"][300:400, 8]) > 0.01
+
+
+def test_missing_hand_module_holds_frame():
+    t, a, g = _static_frames(50)
+    a[10:20, 0] = np.nan
+    out = HandTracker(CalibrationProfile.default("right")).process_states(t, a, g)
+    assert np.all(out["status"][10:20] & TrackerStatus.HAND_MISSING)
+    assert np.isfinite(out["keypoints"]).all()
+
+
+def test_present_and_saturated_flags():
+    t, a, g = _static_frames(20)
+    present = np.ones((20, 6), bool)
+    present[5, 3] = False
+    sat = np.zeros((20, 6, 2), bool)
+    sat[7, 1, 0] = True
+    out = HandTracker(CalibrationProfile.default("right")).process_states(
+        t, a, g, present=present, saturated=sat
+    )
+    assert out["status"][5] & TrackerStatus.MODULE_MISSING
+    assert out["status"][7] & TrackerStatus.MODULE_SATURATED
+    assert not out["status"][8] & (TrackerStatus.MODULE_SATURATED | TrackerStatus.MODULE_MISSING)
+
+
+@pytest.mark.parametrize(
+    ("t", "accel", "gyro", "match"),
+    [
+        (0.0, np.zeros((5, 3)), np.zeros((6, 3)), "accel: expected shape"),
+        (0.0, np.zeros((6, 3)), np.zeros((6,)), "gyro: expected shape"),
+        (float("nan"), np.zeros((6, 3)), np.zeros((6, 3)), "finite"),
+        ("soon", np.zeros((6, 3)), np.zeros((6, 3)), "not a number"),
+        (0.0, [["a"] * 3] * 6, np.zeros((6, 3)), "not numeric"),
+    ],
+)
+def test_bad_input_update(t, accel, gyro, match):
+    with pytest.raises(TrackerInputError, match=match):
+        HandTracker(CalibrationProfile.default("right")).update(t, accel, gyro)
+
+
+def test_non_increasing_time_is_refused_and_state_kept():
+    tracker = HandTracker(CalibrationProfile.default("right"))
+    _, a, g = _static_frames(3)
+    tracker.update(0.01, a[0], g[0])
+    with pytest.raises(TrackerInputError, match="increase strictly"):
+        tracker.update(0.01, a[1], g[1])
+    with pytest.raises(TrackerInputError, match="increase strictly"):
+        tracker.process(np.array([0.02, 0.015]), a[:2], g[:2])
+    assert tracker.update(0.02, a[2], g[2]).sequence == 1
+
+
+def test_bad_batch_shapes():
+    tracker = HandTracker(CalibrationProfile.default("right"))
+    with pytest.raises(TrackerInputError, match="t: expected shape"):
+        tracker.process(np.zeros((3, 1)), np.zeros((3, 6, 3)), np.zeros((3, 6, 3)))
+    with pytest.raises(TrackerInputError, match="accel"):
+        tracker.process(np.arange(3.0), np.zeros((2, 6, 3)), np.zeros((3, 6, 3)))
+    with pytest.raises(TrackerInputError, match="saturated"):
+        tracker.process(np.arange(3.0), np.zeros((3, 6, 3)), np.zeros((3, 6, 3)),
+                        saturated=np.zeros((3, 6)))  # fmt: skip
+
+
+def test_profile_with_only_design_fields_tracks(tmp_path, grasp_session):
+    r, _ = grasp_session
+    d = r.true_profile.to_dict()
+    minimal = {k: d[k] for k in ("format", "version", "side", "created", "hand", "imus")}
+    minimal["imus"] = [
+        {k: m[k] for k in ("index", "segment", "q_segment_sensor", "gyro_bias", "accel_bias",
+                           "accel_scale")} for m in d["imus"]
+    ]  # fmt: skip
+    path = tmp_path / "p.json"
+    import json
+
+    path.write_text(json.dumps(minimal))
+    profile = CalibrationProfile.load(path)
+    rms = _rms_mm(HandTracker(profile).process(r.t, r.accel, r.gyro), r.keypoints)
+    assert rms.mean() < 2.0
+
+
+def test_reset_restarts():
+    tracker = HandTracker(CalibrationProfile.default("right"))
+    t, a, g = _static_frames(5)
+    first = tracker.process(t, a, g)
+    tracker.reset()
+    np.testing.assert_allclose(tracker.process(t, a, g), first)
