@@ -82,7 +82,7 @@ def test_commands_and_streaming(kind):
         assert g.health in (Health.STREAMING, Health.IDLE, Health.DEGRADED)
 
 
-@pytest.mark.parametrize("kind", ["virtual", "slcan-fd"])
+@pytest.mark.parametrize("kind", ["virtual-fd", "slcan-fd"])
 def test_set_rate_over_can(kind):
     core = DeviceCore(DeviceConfig(rate_hz=200))
     with can_link(kind, core) as (url, _emu), open_transport(url) as g:
@@ -270,3 +270,17 @@ def test_run_slcan_emulator_prints_url():
     emu = slcan_mod.run_slcan_emulator(DeviceCore(DeviceConfig(side=fp.Side.LEFT)), 0.05, out=out)
     assert "slcan://" in out.getvalue() and "node=1" in out.getvalue()
     assert not emu.plugged and emu.frames_sent == 0
+
+
+def test_classical_bus_at_1000_hz_drops_whole_samples():
+    """13 frames at 1 kHz need 175 % of a 1 Mbit/s bus: the glove drops samples, and the
+    host sees sequence gaps, never incomplete samples."""
+    core = DeviceCore(DeviceConfig(rate_hz=1000), record=20000)
+    with can_link("virtual", core) as (url, emu), open_transport(url) as g:
+        g.start_stream()
+        got = _collect(g, 200)
+        assert len(got) == 200
+        for r in got:
+            assert core.emitted[r.message.seq] == r.message
+        assert emu.glove.bus_dropped > 0
+        assert g.decoder.counters.incomplete == 0 and g.stats.frames_lost > 0

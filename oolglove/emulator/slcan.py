@@ -14,6 +14,7 @@ pty slave with ``slcan://PATH`` (python-can's slcan interface). Every command li
     tIIILDD.. / TIIIIIIIILDD..   transmit classical standard / extended frame -> "z" / "Z"
     dIIIL.. / bIIIL.. / D / B    transmit CAN FD frame (without / with bit rate switch)
 
+The glove's share of the bus is modelled at the rate set by ``S``/``Y`` (see `CanGlove`).
 Frames from the glove reach the host as ``t`` lines (classical) or ``b`` lines (FD with bit
 rate switch) while the channel is open. The glove's messages are mapped by
 `firmware_protocol.can` (node id from ``node`` or the glove's side: left 1, right 2).
@@ -44,7 +45,9 @@ from firmware_protocol.can import (
     FD_LENGTHS,
     CanDecoder,
     CanFrame,
+    classical_frame_bits,
     encode,
+    fd_frame_time_s,
     frames_from_bytes,
     frames_to_bytes,
 )
@@ -55,6 +58,18 @@ TX_LIMIT = 1 << 16  # bytes queued for the pty before new frames are dropped
 OK = b"\r"
 ERROR = b"\a"
 HW_VERSION = "V1013"
+SLCAN_BITRATES = {  # S<n> -> bit/s (Lawicel; S9 = 83.3 kbit/s as python-can maps it)
+    "0": 10_000,
+    "1": 20_000,
+    "2": 50_000,
+    "3": 100_000,
+    "4": 125_000,
+    "5": 250_000,
+    "6": 500_000,
+    "7": 750_000,
+    "8": 1_000_000,
+    "9": 83_300,
+}
 SERIAL = "NOOL1"
 
 
@@ -64,6 +79,11 @@ class CanGlove:
     node: the glove's CAN node id (default: left 1, right 2 by the core's side).
     fd: send samples in the CAN FD layout.
     faults: per-frame drop / duplicate / reorder.
+    bitrate, data_bitrate: bus bit rates, bit/s (default 1 Mbit/s, 5 Mbit/s FD data). The
+        glove's share of the bus is modelled (worst-case stuffing): a message whose frames
+        would wait more than ``tx_queue_s`` (default 5 ms) behind earlier ones is dropped
+        whole, as firmware drops a sample it cannot send (``bus_dropped``), so a classical
+        bus at 1000 Hz loses samples, not frames.
     """
 
     def __init__(
@@ -72,8 +92,17 @@ class CanGlove:
         node: int | None = None,
         fd: bool = False,
         faults: FaultConfig | None = None,
+        bitrate: int = 1_000_000,
+        data_bitrate: int = 5_000_000,
+        tx_queue_s: float = 0.005,
     ) -> None:
         self.core = core
+        self.bitrate = bitrate
+        self.data_bitrate = data_bitrate
+        self.tx_queue_s = tx_queue_s
+        self.bus_dropped = 0
+        self._bus_free = 0.0
+        self._cost: dict[tuple[int, bool, int, int], float] = {}
         self.node = DEFAULT_NODES[core.config.side] if node is None else node
         self.fd = fd
         self.faults = faults or FaultConfig()
@@ -93,15 +122,41 @@ class CanGlove:
         out: list[Message] = []
         for cmd in self.decoder.feed(frame):
             out += self.core.handle(cmd, now)
-        return self.encode(out)
+        return self.encode(out, now)
 
     def poll(self, now: float) -> list[CanFrame]:
-        return self.encode(self.core.poll(now))
+        return self.encode(self.core.poll(now), now)
 
-    def encode(self, messages: list[Message]) -> list[CanFrame]:
+    def _frame_time(self, f: CanFrame) -> float:
+        key = (len(f.data), f.is_fd, self.bitrate, self.data_bitrate)
+        t = self._cost.get(key)
+        if t is None:
+            if f.is_fd:
+                t = fd_frame_time_s(
+                    n=len(f.data),
+                    worst=True,
+                    arb_bitrate=self.bitrate,
+                    data_bitrate=self.data_bitrate,
+                )
+            else:
+                t = classical_frame_bits(n=len(f.data), worst=True) / self.bitrate
+            self._cost[key] = t
+        return t
+
+    def encode(self, messages: list[Message], now: float | None = None) -> list[CanFrame]:
+        """The frames for ``messages``, after bus capacity (when ``now`` is given) and
+        faults."""
         frames: list[CanFrame] = []
         for m in messages:
-            for f in encode(m, self.node, fd=self.fd):
+            mframes = encode(m, self.node, fd=self.fd)
+            if now is not None:
+                cost = sum(self._frame_time(f) for f in mframes)
+                start = max(self._bus_free, now)
+                if start + cost - now > self.tx_queue_s:
+                    self.bus_dropped += 1
+                    continue
+                self._bus_free = start + cost
+            for f in mframes:
                 for chunk in self.frame_faults.apply(frames_to_bytes([f])):
                     frames += frames_from_bytes(chunk)
         self.frames_out += len(frames)
@@ -378,16 +433,18 @@ class SlcanEmulator:
             self._send(self.glove.on_frame(frame, self.clock()))
             return b""
         self.commands.append(line)
-        if c == "S" and len(line) == 2 and line[1] in "012345678":
+        if c == "S" and len(line) == 2 and line[1] in SLCAN_BITRATES:
             if self.channel_open:
                 return ERROR
             self.bitrate_code = line
+            self.glove.bitrate = SLCAN_BITRATES[line[1]]
             return OK
         if c == "s" and len(line) == 5:
             self.bitrate_code = line
             return OK
-        if c == "Y" and len(line) == 2:
+        if c == "Y" and len(line) == 2 and line[1].isdigit() and line[1] != "0":
             self.data_bitrate_code = line
+            self.glove.data_bitrate = int(line[1]) * 1_000_000
             return OK
         if c in "OL" and len(line) == 1:
             self.channel_open, self.listen_only = True, c == "L"
@@ -441,7 +498,8 @@ class SlcanEmulator:
 class VirtualCanEmulator:
     """The glove on a python-can ``virtual`` bus channel, in this process (for tests).
 
-    The host reaches it with ``can://virtual/CHANNEL?node=N`` (see `url`).
+    The host reaches it with ``can://virtual/CHANNEL?node=N`` (see `url`); ``bitrate`` and
+    ``data_bitrate`` (bit/s) size the modelled bus share (see `CanGlove`).
     """
 
     def __init__(
@@ -452,11 +510,13 @@ class VirtualCanEmulator:
         node: int | None = None,
         fd: bool = False,
         faults: FaultConfig | None = None,
+        bitrate: int = 1_000_000,
+        data_bitrate: int = 5_000_000,
         tick_s: float = 0.002,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.core = core or DeviceCore()
-        self.glove = CanGlove(self.core, node, fd, faults)
+        self.glove = CanGlove(self.core, node, fd, faults, bitrate, data_bitrate)
         self.channel = channel
         self.tick_s = tick_s
         self.clock = clock
