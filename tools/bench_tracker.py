@@ -1,0 +1,150 @@
+"""Hand-tracker benchmark: keypoint accuracy on simulated sessions with ground truth, and speed.
+
+    .venv/bin/python tools/bench_tracker.py            # full: 60 s and 10 min sessions
+    .venv/bin/python tools/bench_tracker.py --quick    # a smoke run (short sessions)
+
+Accuracy: mean over the 21 keypoints of the per-keypoint RMS position error (mm) and the
+fingertip RMS (mean over the five tips, mm), per motion preset, for
+(a) ``follow_model``: the simulated hand follows the tracker's own geometry and coupling; the
+    profile has the sensors' biases and scales as a calibration measures them (residual 1 mg,
+    0.02 deg/s, 0.1 %);
+(b) ``realistic``: the true hand's geometry (bone lengths ~5 %, joint centres 2-4 mm), mounts
+    (3 deg) and coupling (DIP/PIP and MCP share varying +-0.15 in time) differ from the model;
+    the profile is what a calibration would estimate (bone lengths 2 %, positions 1 mm, mounts
+    1 deg, sensors as in (a)), so geometry and coupling still differ from the truth.
+Beside ours, a naive baseline: the same per-module fusion and kinematics, without the
+relative-heading drift correction. IMU: BMI270 datasheet model, 200 Hz.
+
+Speed: ``HandTracker.update`` latency per frame (six modules) and ``process`` throughput,
+beside vqf's ``updateBatch`` on the same six streams, all on one core in this process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from oolglove import HandTracker
+from oolglove.sim.calibrated import CalibrationResidual, calibrated_profile
+from oolglove.sim.simulator import simulate
+from oolglove.tracker import TrackerParams
+
+PRESETS = ("still", "flex_extend", "pinch", "spread", "grasp", "typing")
+TIPS = [4, 8, 12, 16, 20]
+
+
+def keypoint_errors(kp: np.ndarray, truth: np.ndarray, window: slice = slice(None)):
+    """(mean keypoint RMS, fingertip RMS) in mm over the frames in ``window``."""
+    err = np.linalg.norm(kp[window] - truth[window], axis=-1)
+    rms = np.sqrt((err**2).mean(0)) * 1000.0
+    return float(rms.mean()), float(rms[TIPS].mean())
+
+
+def session(preset: str, realism: str, duration_s: float, seed: int, imu: str):
+    r = simulate(preset, duration_s, realism=realism, seed=seed, imu=imu)
+    residual = CalibrationResidual.sensors_only() if realism == "follow_model" else None
+    return r, calibrated_profile(r.true_profile, residual, seed=seed)
+
+
+def accuracy_rows(duration_s: float, seed: int, imu: str, presets=PRESETS):
+    rows = []
+    for realism in ("follow_model", "realistic"):
+        for preset in presets:
+            r, profile = session(preset, realism, duration_s, seed, imu)
+            ours = HandTracker(profile).process(r.t, r.accel, r.gyro)
+            naive = HandTracker(profile, TrackerParams(heading_correction=False)).process(
+                r.t, r.accel, r.gyro
+            )
+            rows.append((realism, preset, keypoint_errors(ours, r.keypoints),
+                         keypoint_errors(naive, r.keypoints)))  # fmt: skip
+    return rows
+
+
+def growth_rows(duration_s: float, seed: int, imu: str, presets=("typing", "grasp")):
+    """Error over the first and the last minute of long sessions (does it grow?)."""
+    rows = []
+    for realism in ("follow_model", "realistic"):
+        for preset in presets:
+            r, profile = session(preset, realism, duration_s, seed, imu)
+            n_min = 60 * 200  # frames in one minute at 200 Hz
+            first, last = slice(0, n_min), slice(len(r.t) - n_min, None)
+            for name, params in (("ours", TrackerParams()),
+                                 ("naive", TrackerParams(heading_correction=False))):  # fmt: skip
+                kp = HandTracker(profile, params).process(r.t, r.accel, r.gyro)
+                rows.append((realism, preset, name, keypoint_errors(kp, r.keypoints),
+                             keypoint_errors(kp, r.keypoints, first),
+                             keypoint_errors(kp, r.keypoints, last)))  # fmt: skip
+    return rows
+
+
+def speed(n_frames: int, seed: int, imu: str) -> dict:
+    import vqf
+
+    r, profile = session("typing", "follow_model", n_frames / 200.0, seed, imu)
+    tracker = HandTracker(profile)
+    lat = np.empty(len(r.t))
+    for k in range(len(r.t)):
+        t0 = time.perf_counter()
+        tracker.update(r.t[k], r.accel[k], r.gyro[k])
+        lat[k] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    HandTracker(profile).process(r.t, r.accel, r.gyro)
+    t_process = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for i in range(6):
+        vqf.VQF(1 / 200.0).updateBatch(np.ascontiguousarray(r.gyro[:, i]),
+                                       np.ascontiguousarray(r.accel[:, i]))  # fmt: skip
+    t_vqf = time.perf_counter() - t0
+    n = len(r.t)
+    return {
+        "frames": n,
+        "update_p50_ms": float(np.percentile(lat, 50) * 1e3),
+        "update_p99_ms": float(np.percentile(lat, 99) * 1e3),
+        "process_fps": n / t_process,
+        "vqf_batch_fps": n / t_vqf,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="short sessions (smoke run)")
+    ap.add_argument("--seed", type=int, default=2)
+    ap.add_argument("--imu", default="bmi270", help="bmi270, icm42688p, lsm6dso or ideal")
+    args = ap.parse_args(argv)
+    short, long_ = (5.0, 70.0) if args.quick else (60.0, 600.0)
+    n_speed = 1000 if args.quick else 12000
+
+    print(f"Keypoint accuracy, {short:.0f} s sessions, IMU {args.imu}, 200 Hz (mm)")
+    print(f"{'realism':13s} {'preset':12s} {'ours mean':>9s} {'ours tip':>9s} "
+          f"{'naive mean':>10s} {'naive tip':>9s}")  # fmt: skip
+    for realism, preset, ours, naive in accuracy_rows(short, args.seed, args.imu):
+        print(f"{realism:13s} {preset:12s} {ours[0]:9.2f} {ours[1]:9.2f} {naive[0]:10.2f} "
+              f"{naive[1]:9.2f}")  # fmt: skip
+
+    print(f"\nGrowth over a {long_ / 60:.0f} min session: whole / first minute / last minute "
+          "(mean keypoint RMS, tip RMS, mm)")  # fmt: skip
+    for realism, preset, name, whole, first, last in growth_rows(long_, args.seed, args.imu):
+        print(
+            f"{realism:13s} {preset:8s} {name:6s} {whole[0]:5.2f} {whole[1]:5.2f} | "
+            f"{first[0]:5.2f} {first[1]:5.2f} | {last[0]:5.2f} {last[1]:5.2f}"
+        )
+
+    s = speed(n_speed, args.seed, args.imu)
+    rt = 200.0
+    print(f"\nSpeed ({s['frames']} frames of 6 modules, one core)")
+    print(f"update latency p50 {s['update_p50_ms']:.3f} ms, p99 {s['update_p99_ms']:.3f} ms")
+    print(
+        f"process {s['process_fps']:,.0f} frames/s = {s['process_fps'] / rt:.0f}x real time "
+        f"at {rt:.0f} Hz"
+    )
+    print(
+        f"vqf updateBatch on the same 6 streams {s['vqf_batch_fps']:,.0f} frames/s "
+        f"(process / vqf = {s['process_fps'] / s['vqf_batch_fps']:.2f})"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
