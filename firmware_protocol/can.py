@@ -458,6 +458,9 @@ class CanDecoder:
         8: about 8 samples on CAN FD) ...
     max_age_s: ... or after this many seconds of frame time, when `feed` is given
         timestamps (default 0.5 s).
+    sequence: track the sender's seq (drop duplicate, late and repeated messages; count
+        losses). Default True, for a host; a device decoding commands passes False, so a
+        restarted host whose command counter starts again at 0 is still obeyed.
 
     ``feed(frame, timestamp)`` takes a `CanFrame` or anything with ``arbitration_id``,
     ``data``, ``is_fd`` (a ``can.Message``: its extended, remote and error frames are
@@ -473,6 +476,7 @@ class CanDecoder:
         window_frames: int = 64,
         window_messages: int = 8,
         max_age_s: float = 0.5,
+        sequence: bool = True,
     ) -> None:
         if direction not in (None, "device_to_host", "host_to_device"):
             raise ValueError(
@@ -485,6 +489,7 @@ class CanDecoder:
         self.window_frames = window_frames
         self.window_messages = window_messages
         self.max_age_s = max_age_s
+        self.sequence = sequence
         self.counters = CanDecoderCounters()
         self._nodes: dict[int, _NodeState] = {}
 
@@ -550,7 +555,7 @@ class CanDecoder:
         key, index, needed = parsed
         g = st.groups.get(key)
         if g is None:
-            done = st.done.get(key)
+            done = st.done.get(key) if self.sequence else None
             if done is not None and done.get(index) == data:
                 c.duplicate_frames += 1  # a repeat of a frame of a completed message
                 return []
@@ -569,13 +574,14 @@ class CanDecoder:
         if len(g.parts) < g.needed:
             return []
         del st.groups[key]
-        st.done[key] = g.parts
-        if len(st.done) > DONE_MEMORY:
-            st.done.popitem(last=False)
+        if self.sequence:
+            st.done[key] = g.parts
+            if len(st.done) > DONE_MEMORY:
+                st.done.popitem(last=False)
         msg = self._assemble(key, g)
         if msg is None:
             return []
-        if not st.seq.accept(msg.seq, isinstance(msg, ImuSample), c):
+        if self.sequence and not st.seq.accept(msg.seq, isinstance(msg, ImuSample), c):
             return []
         c.frames_ok += 1
         st.delivered += 1

@@ -394,3 +394,9 @@ def test_describe_markdown_mentions_every_message():
     for m in load_spec().messages:
         assert m.name in md
     assert "Bus load" in md and "0x052" in md
+
+
+def test_device_side_decoder_obeys_repeated_commands():
+    dec = CanDecoder(2, "host_to_device", sequence=False)
+    cmd = encode(fp.StartStream(seq=0), 2)
+    assert dec.feed_many(cmd + cmd) == [fp.StartStream(seq=0)] * 2

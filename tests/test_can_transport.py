@@ -284,3 +284,16 @@ def test_classical_bus_at_1000_hz_drops_whole_samples():
             assert core.emitted[r.message.seq] == r.message
         assert emu.glove.bus_dropped > 0
         assert g.decoder.counters.incomplete == 0 and g.stats.frames_lost > 0
+
+
+@pytest.mark.parametrize("kind", ["virtual", "slcan"])
+def test_a_second_host_session_is_obeyed(kind):
+    """A new host starts its command counter at 0 again: the glove must still answer."""
+    core = DeviceCore()
+    with can_link(kind, core) as (url, _emu):
+        for _ in range(2):
+            with open_transport(url, ping_interval_s=0) as g:
+                assert g.request_info() is not None
+                assert g.start_stream().result == fp.Result.OK
+                assert len(_collect(g, 5)) == 5
+                g.stop_stream()

@@ -114,7 +114,8 @@ class CanGlove:
                 seed=self.faults.seed,
             )
         )
-        self.decoder = CanDecoder(self.node, "host_to_device")
+        # no sequence tracking on the device: a restarted host counts from 0 again
+        self.decoder = CanDecoder(self.node, "host_to_device", sequence=False)
         self.frames_out = 0
 
     def on_frame(self, frame, now: float) -> list[CanFrame]:
@@ -447,6 +448,8 @@ class SlcanEmulator:
             self.glove.data_bitrate = int(line[1]) * 1_000_000
             return OK
         if c in "OL" and len(line) == 1:
+            if not self.channel_open:
+                self.glove.decoder.reset_sequence()  # drop partial frames of a past session
             self.channel_open, self.listen_only = True, c == "L"
             return OK
         if line == "C":
