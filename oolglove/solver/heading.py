@@ -108,17 +108,20 @@ def evidence(R_WH: np.ndarray, R_Wbone: np.ndarray, abd_sign: np.ndarray) -> tup
     by = R_Wbone[..., :, 1]
     Px, Qx, Sx = _constraint_coeffs(w, bx)
     Py, Qy, Sy = _constraint_coeffs(w, by)
-    # abduction from the bone's y axis in H (see chains.decompose): at 0, and at eps of each
+    # abduction from the bone's y axis in H (see chains.decompose): at zero correction, and
+    # at eps of delta (Rz(-eps) on the left) and of psi (Rz(-eps) on the right: y -> c y + s x)
     eps = 1e-3
     c, s = math.cos(eps), math.sin(eps)
-    R_HW = np.swapaxes(R_WH, -1, -2)[..., None, :2, :]
     by_d = np.stack([c * by[..., 0] + s * by[..., 1], c * by[..., 1] - s * by[..., 0],
                      by[..., 2]], -1)  # fmt: skip
-    by_p = c * by + s * bx  # R_W_bone Rz(-eps) y
-    a0, ad, ap = (
-        np.arctan2(-y[..., 0], y[..., 1])
-        for y in (np.einsum("...ij,...j->...i", R_HW, v) for v in (by, by_d, by_p))
+    R_HW = np.swapaxes(R_WH, -1, -2)[..., :2, :]  # the rows giving H's x and y
+    y0, yd, yx = np.moveaxis(
+        np.einsum("...ij,...vcj->...vci", R_HW, np.stack([by, by_d, bx], -3)), -3, 0
     )
+    yp = c * y0 + s * yx
+    a0 = np.arctan2(-y0[..., 0], y0[..., 1])
+    ad = np.arctan2(-yd[..., 0], yd[..., 1])
+    ap = np.arctan2(-yp[..., 0], yp[..., 1])
 
     def slope(a):
         return ((a - a0 + np.pi) % (2 * np.pi) - np.pi) / eps * abd_sign
@@ -234,14 +237,22 @@ def _update(d, m, pdd, pdp, ppp, innov, h1, h2, r, gate2):
 def correct(R_Wbone: np.ndarray, delta: np.ndarray, psi: np.ndarray) -> np.ndarray:
     """Corrected bones ``Rz(-delta) @ R_Wbone @ Rz(-psi)``: R_Wbone (..., 5, 3, 3),
     delta and psi (..., 5) rad."""
-    c, s = np.cos(delta)[..., None], np.sin(delta)[..., None]
-    left = np.empty(R_Wbone.shape)
-    left[..., 0, :] = c * R_Wbone[..., 0, :] + s * R_Wbone[..., 1, :]
-    left[..., 1, :] = c * R_Wbone[..., 1, :] - s * R_Wbone[..., 0, :]
-    left[..., 2, :] = R_Wbone[..., 2, :]
+    if not np.any(psi):  # the default: mount yaw not estimated
+        return _left(R_Wbone, delta)
+    left = _left(R_Wbone, delta)
     c, s = np.cos(psi)[..., None], np.sin(psi)[..., None]
     out = np.empty(R_Wbone.shape)  # columns: x' = c x + s y, y' = c y - s x
     out[..., :, 0] = c * left[..., :, 0] + s * left[..., :, 1]
     out[..., :, 1] = c * left[..., :, 1] - s * left[..., :, 0]
     out[..., :, 2] = left[..., :, 2]
     return out
+
+
+def _left(R_Wbone: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """Rz(-delta) @ R_Wbone."""
+    c, s = np.cos(delta)[..., None], np.sin(delta)[..., None]
+    left = np.empty(R_Wbone.shape)
+    left[..., 0, :] = c * R_Wbone[..., 0, :] + s * R_Wbone[..., 1, :]
+    left[..., 1, :] = c * R_Wbone[..., 1, :] - s * R_Wbone[..., 0, :]
+    left[..., 2, :] = R_Wbone[..., 2, :]
+    return left
