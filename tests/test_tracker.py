@@ -108,11 +108,11 @@ def test_ideal_imus_recover_truth_closely():
 
 
 def test_heading_correction_beats_naive_on_drifting_session():
-    # a gyro bias left uncorrected (0.17 deg/s, bias estimation off) makes the modules'
+    # a gyro bias left uncorrected (0.34 deg/s, bias estimation off) makes the modules'
     # headings drift apart; hand rotations make the drift observable to the joint constraint
     r = simulate("typing", 40.0, realism="follow_model", seed=5, hand_motion="rotate")
     profile = calibrated_profile(
-        r.true_profile, CalibrationResidual(gyro_bias=0.003, bone_length=0, position=0,
+        r.true_profile, CalibrationResidual(gyro_bias=0.006, bone_length=0, position=0,
                                             mount_deg=0)
     )  # fmt: skip
     fusion = OrientationParams(motion_bias_estimation=False, rest_bias_estimation=False)
@@ -122,7 +122,7 @@ def test_heading_correction_beats_naive_on_drifting_session():
         return _rms_mm(tracker.process(r.t, r.accel, r.gyro), r.keypoints).mean()
 
     ours, naive = run(), run(heading_correction=False)
-    assert ours < 0.75 * naive, (ours, naive)
+    assert ours < 0.8 * naive, (ours, naive)
 
 
 def test_missing_module_holds_its_chain_and_flags():

@@ -48,8 +48,11 @@ class HeadingParams:
         meant for gloves whose mounts were never calibrated.
     mount_drift_sigma: random walk of the mount yaw (glove slipping), rad/sqrt(s).
         Default 2e-4.
-    twist_sigma: noise of the zero-twist constraint (finger twist, model error), rad.
-        Default 0.05 rad (2.9 deg).
+    twist_sigma: noise of the zero-twist constraint, rad. Default 0.3 rad (17 deg): besides
+        sensor noise it absorbs what the constraint does not model (the hand module's own
+        mount error tilts every chain's apparent flexion axis; real fingers twist a little).
+        Chosen by a sweep over 0.05..0.5 on simulated sessions (tools/bench_tracker.py):
+        smaller values follow those model errors, larger ones correct drift too slowly.
     abd_prior: abduction the prior pulls toward, rad. Default 0.
     abd_sigma: width of the finger abduction prior, rad. Default 1.0 rad.
     thumb_abd_sigma: width of the thumb's abduction prior, rad. Default 3.0 rad.
@@ -63,7 +66,7 @@ class HeadingParams:
     drift_sigma: float = 0.005
     mount_sigma: float = 0.0
     mount_drift_sigma: float = 2e-4
-    twist_sigma: float = 0.05
+    twist_sigma: float = 0.3
     abd_prior: float = 0.0
     abd_sigma: float = 1.0
     thumb_abd_sigma: float = 3.0
