@@ -40,6 +40,7 @@ import collections
 import contextlib
 import dataclasses
 import enum
+import math
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -61,7 +62,6 @@ from firmware_protocol import (
     StartStream,
     StopStream,
 )
-from oolglove.transport.clock import make_time_sync
 
 N_MODULES = 6
 RATE_MIN_HZ = 50
@@ -118,6 +118,8 @@ class Received:
         (microseconds, restarts after a device reboot); None for other messages.
     sample_host_time: for ImuSample, the sample instant on the host clock (seconds, same
         clock as host_time) from time sync; None for other messages.
+    epoch: time-sync epoch (+1 at every detected device reboot); device times of different
+        epochs are not comparable.
     """
 
     message: Message
@@ -125,6 +127,7 @@ class Received:
     raw: bytes
     device_time_us: int | None = None
     sample_host_time: float | None = None
+    epoch: int = 0
 
 
 @dataclass
@@ -220,7 +223,9 @@ class Transport:
         self.stall_s = stall_s
         self.clock = clock
         self.decoder = getattr(self, "decoder", None)
-        self.time_sync = make_time_sync()
+        from oolglove.timesync import TimeSync  # lazily: the SDK core loads on demand
+
+        self.time_sync = TimeSync()
         self.device_info: DeviceInfo | None = None
         self.device_status: DeviceStatus | None = None
         self._cond = threading.Condition()
@@ -235,6 +240,8 @@ class Transport:
         self._thread: threading.Thread | None = None
         self._retry_at = 0.0
         self._write_failed = False
+        self._restart_stream = False
+        self._resyncs_seen = 0
         self._tx_seq = 0
         self._ping_token = 0
         self._pings: dict[int, float] = {}
@@ -254,7 +261,6 @@ class Transport:
         self._reconnects = 0
         self._link_losses = 0
         self._ever_linked = False
-        self._uptime_reboots = 0
         self._on_state: list[Callable[[Health], None]] = []
 
     # ------------------------------------------------------------------ hooks
@@ -283,6 +289,9 @@ class Transport:
             return self
         self._opened = True
         self._try_connect()
+        if isinstance(self._fatal, BadUrl):
+            self._opened = False
+            raise self._fatal
         if not self._linked and not self.reconnect:
             err = self._fatal or LinkLost(f"{self.url or self.scheme}: cannot connect")
             self._opened = False
@@ -501,11 +510,11 @@ class Transport:
             host_dropped=self._host_dropped,
             reconnects=self._reconnects,
             link_losses=self._link_losses,
-            offset_s=getattr(ts, "offset_s", None),
-            drift_ppm=getattr(ts, "drift_ppm", None),
-            rtt_s=getattr(ts, "rtt_s", None),
+            offset_s=_finite(ts.offset_s),
+            drift_ppm=_finite(ts.drift_ppm),
+            rtt_s=_finite(ts.rtt_s),
             latency_s=sum(lat) / len(lat) if lat else None,
-            reboots=max(int(getattr(ts, "reboots", 0) or 0), self._uptime_reboots),
+            reboots=ts.reboots,
         )
 
     # ------------------------------------------------------------------ the I/O loop
@@ -641,7 +650,9 @@ class Transport:
             return
         last = self._last_sample_t
         quiet = now - (last if last is not None else self._last_start_t)
-        if quiet > self.stall_s and now - self._last_start_t > self.stall_s:
+        restart = self._restart_stream and now - self._last_start_t > 0.05
+        if restart or (quiet > self.stall_s and now - self._last_start_t > self.stall_s):
+            self._restart_stream = False
             self._last_start_t = now
             with contextlib.suppress(LinkLost):
                 self.send(StartStream())
@@ -655,22 +666,22 @@ class Transport:
             if isinstance(msg, ImuSample):
                 ts.add_sample_arrival(t, msg.timestamp_us)
                 dev_us = ts.unwrap(msg.timestamp_us)
-                sample_t = ts.to_host(msg.timestamp_us)
+                sample_t = _to_host(ts, msg.timestamp_us)
                 mask = 0
                 for i, s in enumerate(msg.status):
                     if s & ModuleStatus.PRESENT and not s & ModuleStatus.STALE:
                         mask |= 1 << i
-                self._window.append((t, mask, t - sample_t))
+                self._window.append((t, mask, None if sample_t is None else t - sample_t))
                 self._samples += 1
                 self._last_sample_t = t
             elif isinstance(msg, Pong):
                 sent = self._pings.pop(msg.token, None)
-                dev_us = ts.unwrap(msg.device_time_us)
-                if sent is not None:
+                if sent is not None and t >= sent:
                     ts.add_ping(sent, t, msg.device_time_us)
                     self._pongs[msg.token] = (msg, t - sent)
                     if len(self._pongs) > 16:
                         self._pongs.pop(next(iter(self._pongs)))
+                dev_us = ts.unwrap(msg.device_time_us)
             elif isinstance(msg, Ack):
                 self._acks[(msg.command_type, msg.command_seq)] = msg
                 if len(self._acks) > 64:
@@ -678,12 +689,10 @@ class Transport:
             elif isinstance(msg, DeviceInfo):
                 self.device_info = msg
             elif isinstance(msg, DeviceStatus):
-                prev = self.device_status
-                if prev is not None and msg.uptime_ms < prev.uptime_ms:
-                    self._uptime_reboots += 1
-                    self._last_start_t = -1e9  # restart the stream at once if wanted
+                if ts.add_uptime(t, msg.uptime_ms):
+                    self._restart_stream = True  # a rebooted device stopped streaming
                 self.device_status = msg
-            out.append(Received(msg, t, raw, dev_us, sample_t))
+            out.append(Received(msg, t, raw, dev_us, sample_t, ts.epoch))
         with self._cond:
             for r in out:
                 if len(self._queue) == self._queue.maxlen:
@@ -706,6 +715,9 @@ class Transport:
             if total != self._error_total:
                 self._error_total = total
                 self._last_error_t = now
+            if c.resyncs != self._resyncs_seen:  # the device restarted its frame counter
+                self._resyncs_seen = c.resyncs
+                self._restart_stream = True
         with self._cond:
             self._trim_window(now)
         last = self._last_sample_t
@@ -743,3 +755,14 @@ class Transport:
                     self._cond.wait(min(remaining, 0.05))
                     continue
             self._pump(min(remaining, self.POLL_S))
+
+
+def _finite(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def _to_host(ts, device_time_us: int) -> float | None:
+    try:
+        return ts.to_host(device_time_us)
+    except RuntimeError:  # NotSyncedError: nothing observed in this epoch yet
+        return None

@@ -1,0 +1,1 @@
+"""The ``oolglove`` command line: one module per subcommand (see `oolglove.cli.main`)."""

@@ -1,0 +1,85 @@
+"""``oolglove emulate``: run an emulated glove on a pseudo-terminal (or slcan) and print its path.
+
+The --slcan front end lives in `oolglove.emulator.slcan` (CAN engineer) and is loaded only
+when asked for. Its contract: ``SlcanEmulator(core, faults=..., link_path=...)`` with the
+same ``start()``, ``stop()``, ``path`` and ``device_path`` as `PtyEmulator`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from oolglove.cli._args import add_device_options, build_device, non_negative
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "emulate",
+        help="emulate a glove on a pseudo-terminal",
+        description="Run an emulated glove (firmware behaviour, motion, seeded faults) on a "
+        "pseudo-terminal and print the device path to open, e.g. with "
+        "`oolglove inspect serial://PATH`.",
+    )
+    front = p.add_mutually_exclusive_group()
+    front.add_argument("--pty", action="store_true", help="serial (COBS) on a pty (default)")
+    front.add_argument("--slcan", action="store_true", help="CAN frames over slcan on a pty")
+    p.add_argument("--link", metavar="PATH",
+                   help="keep a symlink at PATH pointing at the current pty (survives re-plug)")
+    p.add_argument("--duration", type=non_negative, default=None, metavar="S",
+                   help="stop after S seconds (default: run until Ctrl-C)")
+    add_device_options(p)
+    p.set_defaults(func=run)
+
+
+def _front_end(args: argparse.Namespace, core, faults):
+    if args.slcan:
+        try:
+            from oolglove.emulator import slcan
+        except ImportError as exc:
+            raise SystemExit(
+                f"oolglove emulate: --slcan needs the slcan front end "
+                f"(oolglove.emulator.slcan), which is not available: {exc}"
+            ) from None
+        return slcan.SlcanEmulator(core, faults=faults, link_path=args.link), "slcan"
+    from oolglove.emulator.pty import PtyEmulator
+
+    return PtyEmulator(core, faults=faults, link_path=args.link), "serial"
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        core, faults = build_device(args)
+    except ValueError as exc:
+        print(f"oolglove emulate: error: {exc}", file=sys.stderr)
+        return 2
+    emu, scheme = _front_end(args, core, faults)
+    emu.start()
+    out = sys.stdout
+    try:
+        path = emu.path
+        out.write(f"oolglove emulate: {args.side} glove at {args.rate} Hz on {emu.device_path}\n")
+        if args.link:
+            out.write(f"link: {args.link} -> {emu.device_path}\n")
+        url = getattr(emu, "url", None) or f"{scheme}://{path}"
+        out.write(f"open it with: oolglove inspect {url}\n")
+        out.flush()
+        end = None if args.duration is None else time.monotonic() + args.duration
+        shown = emu.device_path
+        while end is None or time.monotonic() < end:
+            time.sleep(0.05 if end is None else max(0.0, min(0.05, end - time.monotonic())))
+            current = emu.device_path if emu.plugged else None
+            if current != shown:
+                out.write(f"re-plugged on {current}\n" if current else "unplugged\n")
+                out.flush()
+                shown = current
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emu.stop()
+    sent = getattr(emu, "frames_sent", 0)
+    dropped = getattr(emu, "tx_dropped", 0)
+    out.write(f"stopped: {sent} frames sent, {dropped} not sent (no host reading)\n")
+    out.flush()
+    return 0

@@ -1,0 +1,77 @@
+"""``oolglove`` entry point: argparse with one subcommand per module of `oolglove.cli`.
+
+A subcommand module (``oolglove/cli/NAME.py``, name not starting with ``_``) defines
+``add_parser(subparsers)``, which adds its parser and sets ``func=run`` with
+``set_defaults``; ``run(args) -> int`` is the exit status. Modules are found automatically,
+so adding a subcommand touches no other file; keep heavy imports inside ``run`` so
+``oolglove --help`` stays fast. A module that fails to import is listed and reports its
+error when invoked, without breaking the other subcommands.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import signal
+import sys
+
+import oolglove
+import oolglove.cli
+from oolglove.transport.base import BadUrl, TransportError
+
+
+def _subcommand_modules() -> list[str]:
+    names = [m.name for m in pkgutil.iter_modules(oolglove.cli.__path__)]
+    return sorted(n for n in names if not n.startswith("_") and n != "main")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="oolglove",
+        description="OOL Glove SDK: emulate, inspect and stream IMU motion-capture gloves.",
+    )
+    parser.add_argument("--version", action="version", version=f"oolglove {oolglove.__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in _subcommand_modules():
+        try:
+            module = importlib.import_module(f"oolglove.cli.{name}")
+        except Exception as exc:  # one broken subcommand must not break the others
+            p = sub.add_parser(name, help=f"(unavailable: {exc})")
+            p.set_defaults(func=_broken(name, exc))
+            continue
+        if hasattr(module, "add_parser"):
+            module.add_parser(sub)
+    return parser
+
+
+def _broken(name: str, exc: Exception):
+    def run(args: argparse.Namespace) -> int:
+        print(f"oolglove {name}: cannot load this subcommand: {exc}", file=sys.stderr)
+        return 1
+
+    return run
+
+
+def _sigterm(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, _sigterm)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+    except BadUrl as exc:
+        parser.exit(2, f"oolglove {args.command}: error: {exc}\n")
+    except TransportError as exc:
+        print(f"oolglove {args.command}: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

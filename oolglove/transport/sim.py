@@ -1,0 +1,111 @@
+"""In-process emulated glove: ``sim://right?rate=500&drop=0.01&seed=3``.
+
+Runs the emulator's `DeviceCore` inside the host process through a `SimDevice` (real COBS
+bytes, same fault injection as the serial emulator), pulled by the transport's reader.
+
+URL target: ``right`` or ``left``. Query options (all optional):
+    rate (Hz, 200), drop, corrupt, delete, duplicate, reorder (probabilities per frame),
+    jitter (ms), unplug_after (s), replug_after (s, 0.5), clock_jump (s: reboot then),
+    clock_start (device clock at power-up, us), drift_ppm, seed, record (keep the last N
+    sent messages by seq in ``transport.device.core.emitted``),
+    device (attach to a `SimDevice` registered with `register_sim_device`).
+Keyword-only: ``motion=`` a MotionSource (e.g. from oolglove.sim).
+"""
+
+from __future__ import annotations
+
+from firmware_protocol import Message, StreamDecoder
+from oolglove.emulator.core import DeviceCore
+from oolglove.emulator.options import build_configs
+from oolglove.emulator.sim_device import SimDevice, Unplugged
+from oolglove.transport.base import BadUrl, LinkLost, Transport
+from oolglove.transport.registry import Options, TransportUrl, register_scheme
+
+_DEVICES: dict[str, SimDevice] = {}
+
+
+def register_sim_device(name: str, device: SimDevice) -> None:
+    """Make ``sim://...?device=NAME`` attach to ``device`` (tests drive it directly)."""
+    _DEVICES[name] = device
+
+
+def unregister_sim_device(name: str) -> None:
+    _DEVICES.pop(name, None)
+
+
+class SimTransport(Transport):
+    """A transport to an in-process `SimDevice`."""
+
+    scheme = "sim"
+
+    def __init__(self, device: SimDevice, **options) -> None:
+        self.decoder = StreamDecoder(direction="device_to_host")
+        super().__init__(**options)
+        self.device = device
+        self._conn: int | None = None
+
+    def _connect(self) -> None:
+        try:
+            self._conn = self.device.connect()
+        except Unplugged:
+            raise LinkLost("sim: device unplugged") from None
+
+    def _disconnect(self) -> None:
+        self._conn = None
+
+    def _read_messages(self, timeout_s: float) -> list[tuple[Message, bytes]]:
+        if self._conn is None:
+            raise LinkLost("sim: not connected")
+        self.device.wait(min(timeout_s, max(0.0, self.device.next_due() - self.device.clock())))
+        try:
+            data = self.device.read(self._conn)
+        except Unplugged:
+            raise LinkLost("sim: device unplugged") from None
+        return self.decoder.feed_with_raw(data) if data else []
+
+    def _write_message(self, message: Message) -> None:
+        if self._conn is None:
+            raise LinkLost("sim: not connected")
+        try:
+            self.device.send_command(self._conn, message)  # answer read by _read_messages
+        except Unplugged:
+            raise LinkLost("sim: device unplugged") from None
+
+
+def _from_url(url: TransportUrl, **options) -> SimTransport:
+    opts = Options(url, options)
+    name = opts.get_str("device")
+    motion = opts.pop_raw("motion")
+    settings = dict(
+        rate=opts.get_int("rate", 200, lo=50, hi=1000),
+        drop=opts.get_float("drop", 0.0, 0.0, 1.0),
+        corrupt=opts.get_float("corrupt", 0.0, 0.0, 1.0),
+        delete=opts.get_float("delete", 0.0, 0.0, 1.0),
+        duplicate=opts.get_float("duplicate", 0.0, 0.0, 1.0),
+        reorder=opts.get_float("reorder", 0.0, 0.0, 1.0),
+        jitter_ms=opts.get_float("jitter", 0.0, lo=0.0),
+        unplug_after_s=opts.get_opt_float("unplug_after", lo=0.0),
+        replug_after_s=opts.get_float("replug_after", 0.5, lo=0.0),
+        clock_jump_s=opts.get_opt_float("clock_jump", lo=0.0),
+        clock_start_us=opts.get_int("clock_start", 0, lo=0, hi=(1 << 32) - 1),
+        drift_ppm=opts.get_float("drift_ppm", 0.0, -1e5, 1e5),
+        seed=opts.get_int("seed", 0),
+    )
+    record = opts.get_int("record", 0, lo=0)
+    common = opts.common()
+    opts.finish()
+    side = url.target.strip("/") or "right"
+    if name is not None:
+        device = _DEVICES.get(name)
+        if device is None:
+            raise BadUrl(f"{url.raw!r}: no simulated device registered as {name!r}")
+        return SimTransport(device, **common)
+    try:
+        device_cfg, faults = build_configs(side=side, **settings)
+    except ValueError as exc:
+        raise BadUrl(f"{url.raw!r}: {exc}") from None
+    core = DeviceCore(device_cfg, motion=motion, record=record)
+    return SimTransport(SimDevice(core, faults), **common)
+
+
+register_scheme("sim", _from_url)
