@@ -37,6 +37,7 @@ from oolglove.hand.names import N_JOINTS
 from oolglove.profile import CalibrationProfile
 from oolglove.solver.chains import ChainSetup, decompose, joint_angles
 from oolglove.solver.heading import HeadingFilter, HeadingParams, correct, evidence
+from oolglove.solver.split import SplitEstimator, SplitParams
 
 N_MODULES = 6
 
@@ -90,6 +91,9 @@ class TrackerParams:
     fusion: per-module orientation filter parameters.
     heading: relative-heading filter parameters.
     heading_correction: False gives the naive baseline (no drift correction).
+    estimate_split: estimate each chain's MCP/PIP share from the accelerometers' lever arm
+        (`oolglove.solver.split`); False uses the profile's fixed coupling share.
+    split: the split estimator's settings.
     flat_start: apply the flat-pose start rule (seed aligned headings, correct mount tilt
         from the first frame's gravity readings). Default True.
     align_max_deg: a module whose first gravity reading disagrees with the hand's by more
@@ -101,6 +105,8 @@ class TrackerParams:
     fusion: OrientationParams | None = None
     heading: HeadingParams | None = None
     heading_correction: bool = True
+    estimate_split: bool = True
+    split: SplitParams | None = None
     flat_start: bool = True
     align_max_deg: float = 15.0
 
@@ -155,6 +161,12 @@ class HandTracker:
         period = 1.0 / p.sample_rate_hz
         self._filters = [OrientationEstimator(period, p.fusion) for _ in range(N_MODULES)]
         self._heading = HeadingFilter(p.heading)
+        self._split = None
+        if p.estimate_split:
+            r_sensor = np.array([self.profile.sensor_position(i) for i in range(1, N_MODULES)])
+            self._split = SplitEstimator(self.chains, self.kinematics, r_sensor,
+                                         self.profile.sensor_position(0), p.split)  # fmt: skip
+        self._split_chains = self.chains.bone == 1  # the estimator models bone-1 mounts
         self._t_last: float | None = None
         self._t_start: float | None = None
         self._seq = 0
@@ -241,17 +253,25 @@ class HandTracker:
             f.set_orientation(rotations.normalize(rotations.multiply(q_WH, self._q_seg_sensor[i])))
 
     # ------------------------------------------------------------------ solver pieces
-    def _segments(self, q_WS: np.ndarray) -> np.ndarray:
-        """Segment orientations R_W_seg (..., 6, 3, 3) from module orientations (..., 6, 4)."""
-        return np.einsum("...mij,mjk->...mik", rotations.to_matrix(q_WS), self._R_sensor_seg)
+    def _segments(self, q_WS: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Module and segment orientations R_WS, R_W_seg (..., 6, 3, 3) from module
+        orientations q_WS (..., 6, 4)."""
+        R_WS = rotations.to_matrix(q_WS)
+        return R_WS, np.einsum("...mij,mjk->...mik", R_WS, self._R_sensor_seg)
 
-    def _solve(self, R_Wseg: np.ndarray, delta: np.ndarray, psi: np.ndarray) -> np.ndarray:
-        """Joint angles (..., 20) rad from segment orientations (..., 6, 3, 3) and the chains'
-        heading and mount-yaw corrections delta, psi (..., 5) rad."""
-        R_HW = np.swapaxes(R_Wseg[..., 0, :, :], -1, -2)
-        R_rel = np.einsum("...ij,...cjk->...cik", R_HW, correct(R_Wseg[..., 1:, :, :], delta, psi))
+    def _solve(self, t, R_WS, R_Wseg, accel, valid, delta, psi) -> np.ndarray:
+        """Joint angles (n, 20) rad for n solved frames: t (n,) s; module and segment
+        orientations R_WS, R_Wseg (n, 6, 3, 3); calibrated accel (n, 6, 3) m/s^2; valid
+        (n, 5) chain modules present; heading and mount-yaw corrections delta, psi (n, 5)."""
+        R_HW = np.swapaxes(R_Wseg[:, 0], -1, -2)
+        R_rel = np.einsum("nij,ncjk->ncik", R_HW, correct(R_Wseg[:, 1:], delta, psi))
         abd, beta, _twist = decompose(R_rel, self.chains.abd_sign)
-        return joint_angles(self.chains, abd, beta)
+        share = None
+        if self._split is not None:
+            f_W = np.einsum("nmij,nmj->nmi", R_WS, accel)
+            share = self._split.run(t, R_Wseg[:, 0], R_rel, abd * self.chains.abd_sign, beta,
+                                    f_W, valid & self._split_chains)  # fmt: skip
+        return joint_angles(self.chains, abd, beta, share)
 
     def _status_array(self, t: np.ndarray, ok, sat, start: int) -> np.ndarray:
         """Vectorised `_status` for a batch whose first solved frame is ``start``."""
@@ -300,11 +320,12 @@ class HandTracker:
                 q_WS[i] = f.update(t, g[i], a[i], bool(sat_a[i]), bool(sat_g[i]))
         if not ok[0]:
             return self._state(t, ok, sat_a | sat_g, hold=True)
-        R_Wseg = self._segments(q_WS)
+        R_WS, R_Wseg = self._segments(q_WS)
         if self.params.heading_correction and self._heading.due(t):
             ev = evidence(R_Wseg[0], R_Wseg[1:], self.chains.abd_sign)
             self._heading_step(t, ev, ok)
-        q = self._solve(R_Wseg, self._heading.delta, self._heading.psi)
+        q = self._solve(np.array([t]), R_WS[None], R_Wseg[None], a[None], ok[None, 1:],
+                        self._heading.delta[None], self._heading.psi[None])[0]  # fmt: skip
         q = np.where(np.repeat(ok[1:], 4), q, self._q)
         self._q = q
         self._q_WH = rotations.multiply(q_WS[0], self._q_sensor_seg[0])
@@ -368,7 +389,7 @@ class HandTracker:
                 q_WS[rows, i] = f.process(
                     tt[rows], g[rows, i], a[rows, i], sat_a[rows, i], sat_g[rows, i]
                 ).q
-        R_Wseg = self._segments(q_WS)
+        R_WS, R_Wseg = self._segments(q_WS)
         q_WH = rotations.multiply(q_WS[:, 0], self._q_sensor_seg[0])
         # heading filter: the same update times as update(), evidence in one vectorised pass
         delta = np.empty((n, 5))
@@ -386,7 +407,11 @@ class HandTracker:
                 delta[k : bounds[j + 1]], psi[k : bounds[j + 1]] = hf.delta, hf.psi
         else:
             delta[:], psi[:] = hf.delta, hf.psi
-        q = self._solve(R_Wseg, delta, psi)
+        q = np.zeros((n, N_JOINTS))
+        rows = np.flatnonzero(solved)
+        if rows.size:
+            q[rows] = self._solve(tt[rows], R_WS[rows], R_Wseg[rows], a[rows], ok[rows, 1:],
+                                  delta[rows], psi[rows])  # fmt: skip
         # hold: missing chains keep their last angles; missing hand holds the whole frame
         chain_ok = np.repeat(solved[:, None] & ok[:, 1:], 4, axis=1)  # (n, 20)
         out_q[:] = _hold(q, chain_ok, self._q)

@@ -102,12 +102,18 @@ def decompose(R_rel: np.ndarray, abd_sign: np.ndarray) -> tuple[np.ndarray, ...]
     return sa * abd_sign, beta, twist
 
 
-def joint_angles(setup: ChainSetup, abd: np.ndarray, beta: np.ndarray) -> np.ndarray:
+def joint_angles(
+    setup: ChainSetup, abd: np.ndarray, beta: np.ndarray, share: np.ndarray | None = None
+) -> np.ndarray:
     """Joint angles (..., 20) rad in JOINT_NAMES order from per-chain abduction and the IMU
-    bone's cumulative flexion (..., 5) rad, by the coupling split, clipped to joint limits."""
+    bone's cumulative flexion (..., 5) rad, by the coupling split, clipped to joint limits.
+
+    share: optional (..., 5) first-flexion share per chain (estimated); default the profile's
+    (only used for chains whose IMU is on bone 1, where u = beta whatever the share)."""
     u = beta / setup.cumulative
-    flex1 = setup.mcp_share * u
-    flex2 = (1.0 - setup.mcp_share) * u
+    m = setup.mcp_share if share is None else np.where(setup.bone == 1, share, setup.mcp_share)
+    flex1 = m * u
+    flex2 = (1.0 - m) * u
     flex3 = setup.dip_ratio * flex2
     q = np.stack([flex1, abd, flex2, flex3], axis=-1)  # per chain: flex0, abd, flex1, flex2
     q = q.reshape((*q.shape[:-2], 20))

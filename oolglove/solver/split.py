@@ -1,0 +1,143 @@
+"""MCP/PIP split from the accelerometers' lever arm.
+
+A module on a chain's second bone (a finger's middle phalanx, the thumb's proximal phalanx)
+measures that bone's orientation, so only the sum ``u`` of the chain's first two flexions
+(MCP + PIP) is known. The split ``flex1 = m * u`` moves the sensor: with the same bone
+orientation, a larger MCP share puts the PIP joint, and the sensor with it, elsewhere. So the
+sensor's acceleration carries the split while the finger moves.
+
+For each chain and frame, with the coupling prior share ``m0`` (the profile's):
+
+- predicted relative acceleration of the chain's sensor and the hand's sensor (world frame)
+  ``a_pred(m) = d^2/dt^2 [R_WH (p_H(m) - p_H,hand)]`` (the hand is rigid, so its translation
+  and gravity cancel), by a second difference over three frames, linearised in m at m0:
+  ``a_pred(m) ~ a_pred(m0) + J (m - m0)``;
+- measured relative acceleration ``R_WS f - R_WS0 f0`` (specific forces rotated to W);
+- over a trailing window of ``window`` rows (rows up to the previous frame, so the estimate
+  is causal), least squares for ``dm`` with a free constant offset per axis (it absorbs the
+  gravity leakage of small tilt errors) and a ridge ``ridge * window`` pulling dm to 0:
+  ``dm = sum(J~ . r~) / (sum(J~ . J~) + ridge * window)`` (~: centred over the window).
+- ``m = clip(m0 + dm, share_min, share_max)``.
+
+A still finger gives J = 0 and so m = m0: the prior holds until the finger moves.
+`SplitEstimator.run` computes any number of frames at once and continues across calls,
+so one frame at a time and a whole batch give the same result.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from oolglove.solver.chains import ChainSetup
+
+
+@dataclass(frozen=True)
+class SplitParams:
+    """Split estimator settings.
+
+    window: rows in the trailing least-squares window (frames). Default 100 (0.5 s at 200 Hz).
+    ridge: pull of dm toward 0 per row, (m/s^2)^2 per unit share^2. Default 1.0.
+    share_min, share_max: bounds of the estimated share. Default 0.2, 0.8.
+    max_dt: frame intervals above this (s) break the second difference. Default 0.05.
+    """
+
+    window: int = 100
+    ridge: float = 1.0
+    share_min: float = 0.2
+    share_max: float = 0.8
+    max_dt: float = 0.05
+
+
+class SplitEstimator:
+    """Per-chain MCP/PIP share from the lever-arm accelerations (see module docstring)."""
+
+    def __init__(self, setup: ChainSetup, kin, r_sensor: np.ndarray, p_hand_sensor: np.ndarray,
+                 params: SplitParams | None = None) -> None:  # fmt: skip
+        """setup: the chains; kin: HandKinematics (bases, bone lengths, m, in H);
+        r_sensor (5, 3): each chain module's position on its bone, m in the bone frame;
+        p_hand_sensor (3,): the hand module's position in H, m."""
+        self.setup = setup
+        self.params = params or SplitParams()
+        self._base = kin.base  # (5, 3)
+        self._l0 = kin.lengths[:, 0]  # (5,) first bone
+        self._r = np.asarray(r_sensor, float)
+        self._p0 = np.asarray(p_hand_sensor, float)
+        self.reset()
+
+    def reset(self) -> None:
+        self._frames: np.ndarray | None = None  # last two frames, packed (see _pack_frames)
+        self._rows: np.ndarray | None = None  # last window-1 rows, packed (see _rows_from)
+
+    # frame columns: t | X (5x3) | DX (5x3) | dA (5x3) | valid (5)
+    _T, _X, _DX, _DA, _V = 0, slice(1, 16), slice(16, 31), slice(31, 46), slice(46, 51)
+
+    def _rows_from(self, F: np.ndarray) -> np.ndarray:
+        """Second-difference rows centred on frames 1..n-2 of packed frames F (n, 51).
+
+        Row columns: J.r (5) | J.J (5) | J (5x3) | r (5x3) | usable (5)."""
+        t = F[:, self._T]
+        h1 = (t[1:-1] - t[:-2])[:, None]
+        h2 = (t[2:] - t[1:-1])[:, None]
+        w = 2.0 / (h1 + h2)
+        V = F[:, self._V]
+        ok = V[:-2] * V[1:-1] * V[2:] * ((h1 <= self.params.max_dt) & (h2 <= self.params.max_dt))
+        XD = F[:, 1:31]  # X and DX together: their second differences in one pass
+        d2 = w * ((XD[2:] - XD[1:-1]) / h2 - (XD[1:-1] - XD[:-2]) / h1)
+        J = d2[:, 15:] * np.repeat(ok, 3, axis=1)
+        r = (F[1:-1, self._DA] - d2[:, :15]) * np.repeat(ok, 3, axis=1)
+        n = J.shape[0]
+        Jr = (J * r).reshape(n, 5, 3).sum(-1)
+        JJ = (J * J).reshape(n, 5, 3).sum(-1)
+        return np.concatenate([Jr, JJ, J, r, ok], axis=1)
+
+    def run(self, t, R_WH, R_rel, sa, beta, f_W, valid) -> np.ndarray:
+        """Shares (n, 5) for n new frames.
+
+        t (n,) s; R_WH (n, 3, 3); R_rel (n, 5, 3, 3) corrected chain bones in H; sa (n, 5)
+        signed abduction (s * abd) and beta (n, 5) cumulative flexion of the IMU bones, rad;
+        f_W (n, 6, 3) specific forces rotated to W, m/s^2; valid (n, 5) chain usable.
+        """
+        p = self.params
+        m0 = self.setup.mcp_share
+        n = t.shape[0]
+        th = m0 * beta
+        cs, sn = np.cos(sa), np.sin(sa)
+        cth, sth = np.cos(th), np.sin(th)
+        # sensor position in H for share m0, and its derivative in m (both (n, 5, 3), m)
+        p_H = np.empty((n, 2, 5, 3))
+        p_H[:, 0] = self._base + self._l0[:, None] * np.stack([cs * cth, sn * cth, -sth], -1)
+        p_H[:, 0] += np.einsum("ncij,cj->nci", R_rel, self._r) - self._p0
+        p_H[:, 1] = (self._l0 * beta)[..., None] * np.stack([-cs * sth, -sn * sth, -cth], -1)
+        XD = np.einsum("nij,nkcj->nkci", R_WH, p_H).reshape(n, 30)
+        dA = (f_W[:, 1:] - f_W[:, :1]).reshape(n, 15)
+        # invalid chains (missing modules) may hold NaN; their rows are masked out anyway
+        new = np.nan_to_num(np.concatenate([t[:, None], XD, dA, valid], axis=1), copy=False)
+        F = new if self._frames is None else np.concatenate([self._frames, new])
+        k0 = F.shape[0] - n  # position of the first new frame in F
+        self._frames = F[-2:]
+        if F.shape[0] >= 3:
+            fresh = self._rows_from(F)  # row j is centred on F[j + 1]
+            rows = fresh if self._rows is None else np.concatenate([self._rows, fresh])
+        elif self._rows is not None:
+            rows = self._rows
+        else:
+            return np.broadcast_to(m0, (n, 5)).copy()
+        n_old = 0 if self._rows is None else self._rows.shape[0]
+        W = p.window
+        self._rows = rows[max(rows.shape[0] - (W - 1), 0) :] if W > 1 else rows[:0]
+        # new frame i uses the rows centred on frames before it: rows [lo, hi)
+        hi = np.maximum(n_old + k0 - 1 + np.arange(n), 0)
+        lo = np.maximum(hi - W, 0)
+        C = np.zeros((rows.shape[0] + 1, rows.shape[1]))
+        np.cumsum(rows, axis=0, out=C[1:])
+        S = C[hi] - C[lo]
+        cnt = S[:, 40:45]
+        c = np.maximum(cnt, 1.0)
+        sJ = S[:, 10:25].reshape(n, 5, 3)
+        sr = S[:, 25:40].reshape(n, 5, 3)
+        num = S[:, 0:5] - (sJ * sr).sum(-1) / c
+        den = S[:, 5:10] - (sJ * sJ).sum(-1) / c + p.ridge * W
+        dm = np.where(cnt >= 2, num / den, 0.0)
+        return np.clip(m0 + dm, p.share_min, p.share_max)
