@@ -354,11 +354,13 @@ class Transport:
         deadline = None if timeout_s is None else self.clock() + timeout_s
         while True:
             with self._cond:
+                if self._closing:
+                    return None
                 if self._queue:
                     return self._queue.popleft()
                 if self._fatal is not None:
                     raise self._fatal
-                if self._closing or self._ended:
+                if self._ended:
                     return None
                 remaining = None if deadline is None else deadline - self.clock()
                 if remaining is not None and remaining <= 0:
