@@ -320,10 +320,11 @@ class CanDecoderCounters:
     field_errors: int = 0  # undefined enum value
     other_node: int = 0  # frames of another glove (ignored, not an error)
     other_direction: int = 0  # frames going the other way (ignored, not an error)
-    seq_gaps: int = 0  # runs of sequence numbers never delivered
-    frames_lost: int = 0  # messages missing in those runs (counted SEQ_WINDOW msgs late)
+    seq_gaps: int = 0  # times the sequence jumped forward by more than one
+    frames_lost: int = 0  # messages missing in those jumps (less those that came late)
     duplicates: int = 0  # messages whose seq was already delivered (dropped)
     out_of_order: int = 0  # samples older than the newest sample delivered (dropped)
+    late_delivered: int = 0  # non-sample messages delivered after newer ones (not lost)
     resyncs: int = 0  # sender restarted its counter
 
     @property
@@ -368,73 +369,64 @@ class _Group:
 
 
 class _SeqTracker:
-    """Order-tolerant sequence accounting over every message of one node."""
+    """Order-tolerant sequence accounting over every message of one node.
+
+    A forward jump counts the skipped seqs as lost at once (as the serial decoder does); a
+    skipped message that still arrives within `SEQ_WINDOW` is delivered if it is not a
+    sample (low-priority frames may be overtaken on CAN) and taken off ``frames_lost``
+    (``late_delivered``); a late sample is dropped (``out_of_order``). A message more than
+    `SEQ_WINDOW` behind, or `RESYNC_AFTER` backward ones in a row, mean the sender
+    restarted its counter: tracking restarts there (``resyncs``), as in the serial decoder.
+    """
 
     def __init__(self) -> None:
         self.hi: int | None = None
         self.seen = 0  # bit k: seq (hi - k) delivered
-        self.span = 0  # window positions since tracking (re)started
-        self.prev_lost = False  # the last seq that fell out of the window was lost
         self.back_run = 0
+        self.span = 0  # seqs since tracking (re)started, up to SEQ_WINDOW
         self.last_sample: int | None = None
 
     def accept(self, seq: int, is_sample: bool, c: CanDecoderCounters) -> bool:
         if self.hi is None:
-            self.hi, self.seen, self.span, self.prev_lost = seq, 1, 1, False
-            self.last_sample = seq if is_sample else None
+            self._restart(seq, is_sample)
             return True
         d = (seq - self.hi) % SEQ_MODULO
         if 0 < d < SEQ_MODULO // 2:
-            self._advance(d, c)
+            if d > 1:
+                c.seq_gaps += 1
+                c.frames_lost += d - 1
+            self.seen = ((self.seen << d) | 1) & ((1 << SEQ_WINDOW) - 1) if d < SEQ_WINDOW else 1
             self.hi = seq
-            self.seen |= 1
+            self.span = min(SEQ_WINDOW, self.span + d)
             self.back_run = 0
-        else:
-            back = (self.hi - seq) % SEQ_MODULO
-            if back >= SEQ_WINDOW:
-                self.back_run += 1
-                if self.back_run < RESYNC_AFTER:
-                    c.out_of_order += 1
-                    return False
-                c.resyncs += 1
-                self.hi, self.seen, self.back_run, self.span = seq, 1, 0, 1
-                self.prev_lost = False
-                self.last_sample = seq if is_sample else None
-                return True
-            if (self.seen >> back) & 1:
-                c.duplicates += 1
-                return False
-            if is_sample and self.last_sample is not None:
-                ds = (seq - self.last_sample) % SEQ_MODULO
-                if ds == 0 or ds >= SEQ_MODULO // 2:
-                    c.out_of_order += 1
-                    return False
-            self.seen |= 1 << back
+            if is_sample:
+                self.last_sample = seq
+            return True
+        back = (self.hi - seq) % SEQ_MODULO
+        if back >= SEQ_WINDOW:  # far behind: the sender restarted its counter (reboot)
+            c.resyncs += 1
+            self._restart(seq, is_sample)
+            return True
+        if (self.seen >> back) & 1:
+            c.duplicates += 1
+            return False
+        self.back_run += 1
+        if self.back_run >= RESYNC_AFTER:  # a run of backward messages: restarted, too
+            c.resyncs += 1
+            self._restart(seq, is_sample)
+            return True
         if is_sample:
-            self.last_sample = seq
+            c.out_of_order += 1  # samples stay in increasing seq
+            return False
+        self.seen |= 1 << back
+        if back < self.span:  # counted lost by a forward jump: it was only late
+            c.frames_lost -= 1
+        c.late_delivered += 1
         return True
 
-    def _advance(self, d: int, c: CanDecoderCounters) -> None:
-        # bits SEQ_WINDOW-d .. SEQ_WINDOW-1 fall out of the window: unseen ones are lost
-        prev_lost = self.prev_lost
-        lost_beyond = d - SEQ_WINDOW if d > SEQ_WINDOW else 0
-        for k in range(SEQ_WINDOW - 1, max(SEQ_WINDOW - d, 0) - 1, -1):
-            if k >= self.span:
-                continue  # before tracking started
-            lost = not (self.seen >> k) & 1
-            if lost:
-                c.frames_lost += 1
-                if not prev_lost:
-                    c.seq_gaps += 1
-            prev_lost = lost
-        if lost_beyond:
-            c.frames_lost += lost_beyond
-            if not prev_lost:
-                c.seq_gaps += 1
-            prev_lost = True
-        self.prev_lost = prev_lost
-        self.seen = (self.seen << d) & ((1 << SEQ_WINDOW) - 1) if d < SEQ_WINDOW else 0
-        self.span = min(SEQ_WINDOW, self.span + d)
+    def _restart(self, seq: int, is_sample: bool) -> None:
+        self.hi, self.seen, self.back_run, self.span = seq, 1, 0, 1
+        self.last_sample = seq if is_sample else None
 
 
 class _NodeState:

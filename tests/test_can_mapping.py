@@ -299,7 +299,16 @@ def test_sender_restart_resyncs():
     out = []
     for seq in range(10):
         out += dec.feed_many(encode(_sample(seq), 2))
+    assert dec.resyncs == 1 and [m.seq for m in out] == list(range(10))
+    # restarted within the window: a run of backward messages
+    dec = CanDecoder(2)
+    for seq in range(30, 50):
+        dec.feed_many(encode(_sample(seq), 2))
+    out = []
+    for seq in range(10):
+        out += dec.feed_many(encode(_sample(seq), 2))
     assert dec.resyncs == 1 and [m.seq for m in out] == list(range(3, 10))
+    assert dec.out_of_order == 3 and dec.frames_lost == 0
 
 
 def test_reset_sequence_forgets():

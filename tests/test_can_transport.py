@@ -58,11 +58,12 @@ def _collect(glove, n: int, timeout_s: float = 5.0) -> list:
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_commands_and_streaming(kind):
-    core = DeviceCore(DeviceConfig(rate_hz=500), record=10000)
-    with can_link(kind, core) as (url, _emu), open_transport(url, ping_interval_s=0.1) as g:
+    rate = 500 if kind.endswith("fd") else 400  # classical 1 Mbit/s: 500 Hz is 88 % load
+    core = DeviceCore(DeviceConfig(rate_hz=rate), record=10000)
+    with can_link(kind, core) as (url, emu), open_transport(url, ping_interval_s=0.1) as g:
         assert isinstance(g, CanTransport)
         info = g.request_info()
-        assert info is not None and info.sample_rate_hz == 500 and info.side == fp.Side.RIGHT
+        assert info is not None and info.sample_rate_hz == rate and info.side == fp.Side.RIGHT
         assert g.ping() < 0.5
         assert g.identify(100).result == fp.Result.OK
         with pytest.raises(CommandRejected):
@@ -78,6 +79,7 @@ def test_commands_and_streaming(kind):
         assert g.stop_stream().result == fp.Result.OK
         stats = g.stats
         assert stats.crc_errors == 0 and stats.framing_errors == 0 and stats.frames_lost == 0
+        assert emu.glove.bus_dropped == 0
         assert stats.rtt_s is not None
         assert g.health in (Health.STREAMING, Health.IDLE, Health.DEGRADED)
 
