@@ -26,6 +26,7 @@ the device's status bits) are passed to the fusion filter.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -218,6 +219,36 @@ class HandTracker:
         a = (a - self._accel_bias) / self._accel_scale
         return tt, a, g, ok, sat_a, sat_g
 
+    def _check_frame(self, t, accel, gyro, present, saturated):
+        """`_check` for one frame, with less overhead (update() runs at the stream rate)."""
+        if present is not None or saturated is not None:
+            return self._check(t, accel, gyro, present, saturated, None)
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise TrackerInputError(f"t: not a number: {t!r}") from None
+        if not math.isfinite(t):
+            raise TrackerInputError("t: timestamps must be finite")
+        if self._t_last is not None and not t > self._t_last:
+            raise TrackerInputError(
+                f"t: timestamps must increase strictly; t[0]={t!r} follows {self._t_last!r}"
+            )
+        a = _as_frame("accel", accel, (N_MODULES, 3))
+        g = _as_frame("gyro", gyro, (N_MODULES, 3))
+        ok = np.isfinite(a + g).all(-1)
+        if not ok.all():
+            a = np.where(ok[:, None], a, 0.0)
+            g = np.where(ok[:, None], g, 0.0)
+        no_flags = np.zeros(N_MODULES, bool)
+        return (
+            t,
+            (a - self._accel_bias) / self._accel_scale,
+            g - self._gyro_bias,
+            ok,
+            no_flags,
+            no_flags,
+        )
+
     # ------------------------------------------------------------------ start rule
     def _set_mounts(self, q_seg_sensor: np.ndarray) -> None:
         self._q_seg_sensor = q_seg_sensor
@@ -306,7 +337,7 @@ class HandTracker:
         count as missing). saturated: optional (6, 2) bool, per module (accel, gyro).
         Raises TrackerInputError for wrong shapes and non-increasing or non-finite t.
         """
-        t, a, g, ok, sat_a, sat_g = self._check(t, accel, gyro, present, saturated, None)
+        t, a, g, ok, sat_a, sat_g = self._check_frame(t, accel, gyro, present, saturated)
         if self._t_start is None:
             if not ok[0]:
                 self._t_last = t
@@ -317,7 +348,7 @@ class HandTracker:
         q_WS = np.empty((N_MODULES, 4))
         for i, f in enumerate(self._filters):
             if ok[i]:
-                q_WS[i] = f.update(t, g[i], a[i], bool(sat_a[i]), bool(sat_g[i]))
+                q_WS[i] = f.update_unchecked(t, g[i], a[i], bool(sat_a[i]), bool(sat_g[i]))
         if not ok[0]:
             return self._state(t, ok, sat_a | sat_g, hold=True)
         R_WS, R_Wseg = self._segments(q_WS)

@@ -541,6 +541,10 @@ class OrientationEstimator:
         t = float(t)
         g = np.asarray(gyro, dtype=float)
         a = np.asarray(accel, dtype=float)
+        self._check_sample(t, g, a)
+        return self.update_unchecked(t, g, a, accel_saturated, gyro_saturated)
+
+    def _check_sample(self, t: float, g: np.ndarray, a: np.ndarray) -> None:
         if g.shape != (3,) or a.shape != (3,):
             raise FusionInputError(
                 f"gyro and accel must each have shape (3,); got {g.shape} and {a.shape}"
@@ -554,15 +558,25 @@ class OrientationEstimator:
                 f"accel={[ax, ay, az]}"
             )
         last = self._state.t_last
-        if last is None:
-            dt = self.coeffs.sample_period
-        else:
-            dt = t - last
-            if not dt > 0:
-                raise FusionInputError(
-                    f"timestamps must increase strictly: t={t!r} after t={last!r}"
-                )
+        if last is not None and not t - last > 0:
+            raise FusionInputError(f"timestamps must increase strictly: t={t!r} after t={last!r}")
+
+    def update_unchecked(
+        self,
+        t: float,
+        g: np.ndarray,
+        a: np.ndarray,
+        accel_saturated: bool = False,
+        gyro_saturated: bool = False,
+    ) -> np.ndarray:
+        """`update` for callers that have already validated the sample: t a float after the
+        previous one, g and a finite float (3,) arrays (rad/s, m/s^2). Same result, less
+        overhead (the hand tracker calls it six times per frame)."""
+        last = self._state.t_last
+        dt = self.coeffs.sample_period if last is None else t - last
         c = self.coeffs
+        gx, gy, gz = g.tolist()
+        ax, ay, az = a.tolist()
         if accel_saturated or max(abs(ax), abs(ay), abs(az)) >= c.accel_saturation:
             a = _ZERO3
         elif not a.flags.c_contiguous:

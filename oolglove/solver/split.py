@@ -68,7 +68,55 @@ class SplitEstimator:
 
     def reset(self) -> None:
         self._frames: np.ndarray | None = None  # last two frames, packed (see _pack_frames)
-        self._rows: np.ndarray | None = None  # last window-1 rows, packed (see _rows_from)
+        W = max(self.params.window, 1)
+        self._ring = np.zeros((W, 45))  # the last `window` rows, packed (see _rows_from)
+        self._ring_len = 0
+        self._ring_pos = 0  # where the next row goes
+        self._sum = np.zeros(45)  # sum of the rows in the ring
+        self._since_exact = 0
+
+    def _ring_rows(self) -> np.ndarray:
+        """The rows in the ring, oldest first."""
+        if self._ring_len < self._ring.shape[0]:
+            return self._ring[: self._ring_len]
+        return np.roll(self._ring, -self._ring_pos, axis=0)
+
+    def _push_row(self, row: np.ndarray) -> None:
+        W = self._ring.shape[0]
+        if self._ring_len == W:
+            self._sum -= self._ring[self._ring_pos]
+        else:
+            self._ring_len += 1
+        self._ring[self._ring_pos] = row
+        self._sum += row
+        self._ring_pos = (self._ring_pos + 1) % W
+        self._since_exact += 1
+        if self._since_exact >= W:  # bound the rounding drift of the running sum
+            self._sum = self._ring[: self._ring_len].sum(0)
+            self._since_exact = 0
+
+    def _set_ring(self, rows: np.ndarray) -> None:
+        W = self._ring.shape[0]
+        last = rows[max(rows.shape[0] - W, 0) :]
+        self._ring[:] = 0.0
+        self._ring[: last.shape[0]] = last
+        self._ring_len = last.shape[0]
+        self._ring_pos = last.shape[0] % W
+        self._sum = last.sum(0)
+        self._since_exact = 0
+
+    def _shares(self, S: np.ndarray) -> np.ndarray:
+        """Shares (n, 5) from window sums S (n, 45)."""
+        p = self.params
+        n = S.shape[0]
+        cnt = S[:, 40:45]
+        c = np.maximum(cnt, 1.0)
+        sJ = S[:, 10:25].reshape(n, 5, 3)
+        sr = S[:, 25:40].reshape(n, 5, 3)
+        num = S[:, 0:5] - (sJ * sr).sum(-1) / c
+        den = S[:, 5:10] - (sJ * sJ).sum(-1) / c + p.ridge * p.window
+        dm = np.where(cnt >= 2, num / den, 0.0)
+        return np.clip(self.setup.mcp_share + dm, p.share_min, p.share_max)
 
     # frame columns: t | X (5x3) | DX (5x3) | dA (5x3) | valid (5)
     _T, _X, _DX, _DA, _V = 0, slice(1, 16), slice(16, 31), slice(31, 46), slice(46, 51)
@@ -113,31 +161,24 @@ class SplitEstimator:
         XD = np.einsum("nij,nkcj->nkci", R_WH, p_H).reshape(n, 30)
         dA = (f_W[:, 1:] - f_W[:, :1]).reshape(n, 15)
         # invalid chains (missing modules) may hold NaN; their rows are masked out anyway
-        new = np.nan_to_num(np.concatenate([t[:, None], XD, dA, valid], axis=1), copy=False)
+        new = np.concatenate([t[:, None], XD, dA, valid], axis=1)
+        if not np.isfinite(new).all():  # missing modules hold NaN; their rows are masked
+            new = np.nan_to_num(new)
         F = new if self._frames is None else np.concatenate([self._frames, new])
         k0 = F.shape[0] - n  # position of the first new frame in F
         self._frames = F[-2:]
-        if F.shape[0] >= 3:
-            fresh = self._rows_from(F)  # row j is centred on F[j + 1]
-            rows = fresh if self._rows is None else np.concatenate([self._rows, fresh])
-        elif self._rows is not None:
-            rows = self._rows
-        else:
-            return np.broadcast_to(m0, (n, 5)).copy()
-        n_old = 0 if self._rows is None else self._rows.shape[0]
-        W = p.window
-        self._rows = rows[max(rows.shape[0] - (W - 1), 0) :] if W > 1 else rows[:0]
+        if F.shape[0] < 3:
+            return self._shares(np.broadcast_to(self._sum, (n, 45)))
+        fresh = self._rows_from(F)  # row j is centred on F[j + 1]
+        if n == 1:  # streaming: running window sum
+            self._push_row(fresh[-1])
+            return self._shares(self._sum[None])
+        old = self._ring_rows()
+        rows = np.concatenate([old, fresh])
         # new frame i uses the rows centred on frames before it: rows [lo, hi)
-        hi = np.maximum(n_old + k0 - 1 + np.arange(n), 0)
-        lo = np.maximum(hi - W, 0)
+        hi = np.maximum(old.shape[0] + k0 - 1 + np.arange(n), 0)
+        lo = np.maximum(hi - p.window, 0)
         C = np.zeros((rows.shape[0] + 1, rows.shape[1]))
         np.cumsum(rows, axis=0, out=C[1:])
-        S = C[hi] - C[lo]
-        cnt = S[:, 40:45]
-        c = np.maximum(cnt, 1.0)
-        sJ = S[:, 10:25].reshape(n, 5, 3)
-        sr = S[:, 25:40].reshape(n, 5, 3)
-        num = S[:, 0:5] - (sJ * sr).sum(-1) / c
-        den = S[:, 5:10] - (sJ * sJ).sum(-1) / c + p.ridge * W
-        dm = np.where(cnt >= 2, num / den, 0.0)
-        return np.clip(m0 + dm, p.share_min, p.share_max)
+        self._set_ring(rows)
+        return self._shares(C[hi] - C[lo])
