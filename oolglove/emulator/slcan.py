@@ -81,7 +81,7 @@ class CanGlove:
     faults: per-frame drop / duplicate / reorder.
     bitrate, data_bitrate: bus bit rates, bit/s (default 1 Mbit/s, 5 Mbit/s FD data). The
         glove's share of the bus is modelled (worst-case stuffing): a message whose frames
-        would wait more than ``tx_queue_s`` (default 5 ms) behind earlier ones is dropped
+        would wait more than ``tx_queue_s`` (default 20 ms) behind earlier ones is dropped
         whole, as firmware drops a sample it cannot send (``bus_dropped``), so a classical
         bus at 1000 Hz loses samples, not frames.
     """
@@ -94,7 +94,7 @@ class CanGlove:
         faults: FaultConfig | None = None,
         bitrate: int = 1_000_000,
         data_bitrate: int = 5_000_000,
-        tx_queue_s: float = 0.005,
+        tx_queue_s: float = 0.02,
     ) -> None:
         self.core = core
         self.bitrate = bitrate
