@@ -25,11 +25,13 @@ def test_accuracy_rows_small():
     rows = bench.accuracy_rows(3.0, seed=1, imu="bmi270", presets=("flex_extend",))
     assert [(r[0], r[1]) for r in rows] == [("follow_model", "flex_extend"),
                                             ("realistic", "flex_extend")]  # fmt: skip
-    for _, _, ours, naive in rows:
-        assert 0.0 < ours[0] < 20.0 and 0.0 < naive[0] < 20.0
+    for _, _, *errs in rows:
+        assert len(errs) == len(bench.VARIANTS)
+        assert all(0.0 < mean < 20.0 and 0.0 < tip < 30.0 for mean, tip in errs)
 
 
 def test_speed_small():
     s = bench.speed(200, seed=1, imu="bmi270")
     assert s["frames"] == 200
     assert s["update_p50_ms"] > 0 and s["process_fps"] > 0 and s["vqf_batch_fps"] > 0
+    assert s["fixed_update_p99_ms"] > 0 and s["fixed_process_fps"] > 0

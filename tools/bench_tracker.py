@@ -12,8 +12,9 @@ fingertip RMS (mean over the five tips, mm), per motion preset, for
     (3 deg) and coupling (DIP/PIP and MCP share varying +-0.15 in time) differ from the model;
     the profile is what a calibration would estimate (bone lengths 2 %, positions 1 mm, mounts
     1 deg, sensors as in (a)), so geometry and coupling still differ from the truth.
-Beside ours, a naive baseline: the same per-module fusion and kinematics, without the
-relative-heading drift correction. IMU: BMI270 datasheet model, 200 Hz.
+Beside ours (defaults: heading drift correction and the lever-arm MCP/PIP split), ours with
+the profile's fixed split, and a naive baseline: the same per-module fusion and kinematics
+with the fixed split and no drift correction. IMU: BMI270 datasheet model, 200 Hz.
 
 Speed: ``HandTracker.update`` latency per frame (six modules) and ``process`` throughput,
 beside vqf's ``updateBatch`` on the same six streams, all on one core in this process.
@@ -31,6 +32,12 @@ from oolglove.sim.calibrated import CalibrationResidual, calibrated_profile
 from oolglove.sim.simulator import simulate
 from oolglove.tracker import TrackerParams
 
+#: The trackers compared: ours (defaults), ours with the fixed split, the naive baseline.
+VARIANTS = {
+    "ours": TrackerParams(),
+    "fixed split": TrackerParams(estimate_split=False),
+    "naive": TrackerParams(heading_correction=False, estimate_split=False),
+}
 PRESETS = ("still", "flex_extend", "pinch", "spread", "grasp", "typing")
 TIPS = [4, 8, 12, 16, 20]
 
@@ -49,29 +56,28 @@ def session(preset: str, realism: str, duration_s: float, seed: int, imu: str):
 
 
 def accuracy_rows(duration_s: float, seed: int, imu: str, presets=PRESETS):
+    """Per (realism, preset): (mean, tip) errors in mm for each of VARIANTS."""
     rows = []
     for realism in ("follow_model", "realistic"):
         for preset in presets:
             r, profile = session(preset, realism, duration_s, seed, imu)
-            ours = HandTracker(profile).process(r.t, r.accel, r.gyro)
-            naive = HandTracker(profile, TrackerParams(heading_correction=False)).process(
-                r.t, r.accel, r.gyro
-            )
-            rows.append((realism, preset, keypoint_errors(ours, r.keypoints),
-                         keypoint_errors(naive, r.keypoints)))  # fmt: skip
+            errs = [
+                keypoint_errors(HandTracker(profile, p).process(r.t, r.accel, r.gyro), r.keypoints)
+                for p in VARIANTS.values()
+            ]
+            rows.append((realism, preset, *errs))
     return rows
 
 
 def growth_rows(duration_s: float, seed: int, imu: str, presets=("typing", "grasp")):
-    """Error over the first and the last minute of long sessions (does it grow?)."""
+    """Error over the whole, the first and the last minute of long sessions (growth?)."""
     rows = []
+    n_min = 60 * 200  # frames in one minute at 200 Hz
     for realism in ("follow_model", "realistic"):
         for preset in presets:
             r, profile = session(preset, realism, duration_s, seed, imu)
-            n_min = 60 * 200  # frames in one minute at 200 Hz
             first, last = slice(0, n_min), slice(len(r.t) - n_min, None)
-            for name, params in (("ours", TrackerParams()),
-                                 ("naive", TrackerParams(heading_correction=False))):  # fmt: skip
+            for name, params in VARIANTS.items():
                 kp = HandTracker(profile, params).process(r.t, r.accel, r.gyro)
                 rows.append((realism, preset, name, keypoint_errors(kp, r.keypoints),
                              keypoint_errors(kp, r.keypoints, first),
@@ -80,31 +86,30 @@ def growth_rows(duration_s: float, seed: int, imu: str, presets=("typing", "gras
 
 
 def speed(n_frames: int, seed: int, imu: str) -> dict:
+    """update latency (ms) and process throughput (frames/s), with and without the split
+    estimator, and vqf updateBatch on the same six streams (frames/s)."""
     import vqf
 
     r, profile = session("typing", "follow_model", n_frames / 200.0, seed, imu)
-    tracker = HandTracker(profile)
-    lat = np.empty(len(r.t))
-    for k in range(len(r.t)):
+    out = {"frames": len(r.t)}
+    for key, params in (("", TrackerParams()), ("fixed_", TrackerParams(estimate_split=False))):
+        tracker = HandTracker(profile, params)
+        lat = np.empty(len(r.t))
+        for k in range(len(r.t)):
+            t0 = time.perf_counter()
+            tracker.update(r.t[k], r.accel[k], r.gyro[k])
+            lat[k] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        tracker.update(r.t[k], r.accel[k], r.gyro[k])
-        lat[k] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    HandTracker(profile).process(r.t, r.accel, r.gyro)
-    t_process = time.perf_counter() - t0
+        HandTracker(profile, params).process(r.t, r.accel, r.gyro)
+        out[key + "process_fps"] = len(r.t) / (time.perf_counter() - t0)
+        out[key + "update_p50_ms"] = float(np.percentile(lat, 50) * 1e3)
+        out[key + "update_p99_ms"] = float(np.percentile(lat, 99) * 1e3)
     t0 = time.perf_counter()
     for i in range(6):
         vqf.VQF(1 / 200.0).updateBatch(np.ascontiguousarray(r.gyro[:, i]),
                                        np.ascontiguousarray(r.accel[:, i]))  # fmt: skip
-    t_vqf = time.perf_counter() - t0
-    n = len(r.t)
-    return {
-        "frames": n,
-        "update_p50_ms": float(np.percentile(lat, 50) * 1e3),
-        "update_p99_ms": float(np.percentile(lat, 99) * 1e3),
-        "process_fps": n / t_process,
-        "vqf_batch_fps": n / t_vqf,
-    }
+    out["vqf_batch_fps"] = len(r.t) / (time.perf_counter() - t0)
+    return out
 
 
 def main(argv=None) -> int:
@@ -116,32 +121,31 @@ def main(argv=None) -> int:
     short, long_ = (5.0, 70.0) if args.quick else (60.0, 600.0)
     n_speed = 1000 if args.quick else 12000
 
-    print(f"Keypoint accuracy, {short:.0f} s sessions, IMU {args.imu}, 200 Hz (mm)")
-    print(f"{'realism':13s} {'preset':12s} {'ours mean':>9s} {'ours tip':>9s} "
-          f"{'naive mean':>10s} {'naive tip':>9s}")  # fmt: skip
-    for realism, preset, ours, naive in accuracy_rows(short, args.seed, args.imu):
-        print(f"{realism:13s} {preset:12s} {ours[0]:9.2f} {ours[1]:9.2f} {naive[0]:10.2f} "
-              f"{naive[1]:9.2f}")  # fmt: skip
+    print(f"Keypoint accuracy, {short:.0f} s sessions, IMU {args.imu}, 200 Hz, seed {args.seed}")
+    print("mean = mean over keypoints of per-keypoint RMS, tip = fingertip RMS, both mm")
+    print(f"{'':26s}" + "".join(f"{name:>18s}" for name in VARIANTS))
+    print(f"{'realism':13s} {'preset':12s}" + "        mean   tip" * len(VARIANTS))
+    for realism, preset, *errs in accuracy_rows(short, args.seed, args.imu):
+        print(f"{realism:13s} {preset:12s}" + "".join(f"{m:12.2f} {t:5.2f}" for m, t in errs))
 
-    print(f"\nGrowth over a {long_ / 60:.0f} min session: whole / first minute / last minute "
-          "(mean keypoint RMS, tip RMS, mm)")  # fmt: skip
+    print(f"\nGrowth over a {long_ / 60:.0f} min session: whole | first minute | last minute "
+          "(mean, tip; mm)")  # fmt: skip
     for realism, preset, name, whole, first, last in growth_rows(long_, args.seed, args.imu):
-        print(
-            f"{realism:13s} {preset:8s} {name:6s} {whole[0]:5.2f} {whole[1]:5.2f} | "
-            f"{first[0]:5.2f} {first[1]:5.2f} | {last[0]:5.2f} {last[1]:5.2f}"
-        )
+        print(f"{realism:13s} {preset:8s} {name:11s} {whole[0]:5.2f} {whole[1]:5.2f} | "
+              f"{first[0]:5.2f} {first[1]:5.2f} | {last[0]:5.2f} {last[1]:5.2f}")  # fmt: skip
 
     s = speed(n_speed, args.seed, args.imu)
     rt = 200.0
     print(f"\nSpeed ({s['frames']} frames of 6 modules, one core)")
-    print(f"update latency p50 {s['update_p50_ms']:.3f} ms, p99 {s['update_p99_ms']:.3f} ms")
+    for name, key in (("ours", ""), ("fixed split", "fixed_")):
+        print(
+            f"{name:12s} update p50 {s[key + 'update_p50_ms']:.3f} ms, "
+            f"p99 {s[key + 'update_p99_ms']:.3f} ms; process {s[key + 'process_fps']:,.0f} "
+            f"frames/s = {s[key + 'process_fps'] / rt:.0f}x real time at {rt:.0f} Hz"
+        )
     print(
-        f"process {s['process_fps']:,.0f} frames/s = {s['process_fps'] / rt:.0f}x real time "
-        f"at {rt:.0f} Hz"
-    )
-    print(
-        f"vqf updateBatch on the same 6 streams {s['vqf_batch_fps']:,.0f} frames/s "
-        f"(process / vqf = {s['process_fps'] / s['vqf_batch_fps']:.2f})"
+        f"vqf updateBatch, same 6 streams: {s['vqf_batch_fps']:,.0f} frames/s "
+        f"(ours process / vqf = {s['process_fps'] / s['vqf_batch_fps']:.2f})"
     )
     return 0
 
