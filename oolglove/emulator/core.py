@@ -300,7 +300,7 @@ class DeviceCore:
     def _sample(self, t: float) -> ImuSample:
         j = self.config.jitter_ms
         if j:
-            t += self.rng.uniform(-j, j) * 1e-3
+            t = max(self._boot_t, t + self.rng.uniform(-j, j) * 1e-3)
         accel, gyro = self.motion.sample(max(0.0, t - self._boot_t))
         a = np.rint(np.asarray(accel, dtype=float).reshape(N_MODULES, 3) * self._accel_scale)
         g = np.rint(np.asarray(gyro, dtype=float).reshape(N_MODULES, 3) * self._gyro_scale)

@@ -711,15 +711,15 @@ class Transport:
 
     def _update_health(self, now: float) -> None:
         c = self.decoder.counters if self.decoder is not None else None
+        total = self._host_dropped
         if c is not None:
-            total = c.frames_lost + c.bad_frames + c.duplicates + c.out_of_order
-            total += self._host_dropped
-            if total != self._error_total:
-                self._error_total = total
-                self._last_error_t = now
+            total += c.frames_lost + c.bad_frames + c.duplicates + c.out_of_order
             if c.resyncs != self._resyncs_seen:  # the device restarted its frame counter
                 self._resyncs_seen = c.resyncs
                 self._restart_stream = True
+        if total != self._error_total:
+            self._error_total = total
+            self._last_error_t = now
         with self._cond:
             self._trim_window(now)
         last = self._last_sample_t
