@@ -299,7 +299,12 @@ class HandTracker:
         abd, beta, _twist = decompose(R_rel, self.chains.abd_sign)
         share = None
         if self._split is not None:
+            # specific forces in W, each chain module's with its heading correction applied
             f_W = np.einsum("nmij,nmj->nmi", R_WS, accel)
+            c, s = np.cos(delta), np.sin(delta)
+            fx, fy = f_W[:, 1:, 0].copy(), f_W[:, 1:, 1].copy()
+            f_W[:, 1:, 0] = c * fx + s * fy  # Rz(-delta)
+            f_W[:, 1:, 1] = c * fy - s * fx
             share = self._split.run(t, R_Wseg[:, 0], R_rel, abd * self.chains.abd_sign, beta,
                                     f_W, valid & self._split_chains)  # fmt: skip
         return joint_angles(self.chains, abd, beta, share)
