@@ -222,3 +222,21 @@ def test_reset_restarts():
     first = tracker.process(t, a, g)
     tracker.reset()
     np.testing.assert_allclose(tracker.process(t, a, g), first)
+
+
+# Stated tolerances per scenario (8 s sessions, BMI270 model, calibrated sensors): mean
+# keypoint RMS and fingertip RMS in mm. (a) follow_model: the tracker's own geometry and
+# coupling; (b) realistic: geometry, mounts and coupling differ (see tools/bench_tracker.py).
+TOLERANCE_MM = {"follow_model": (1.5, 3.0), "realistic": (4.5, 6.5)}
+
+
+@pytest.mark.parametrize("realism", ["follow_model", "realistic"])
+@pytest.mark.parametrize("preset", ["still", "flex_extend", "pinch", "spread", "grasp", "typing"])
+def test_recovers_truth_in_each_scenario(preset, realism):
+    r = simulate(preset, 8.0, realism=realism, seed=11)
+    residual = CalibrationResidual.sensors_only() if realism == "follow_model" else None
+    profile = calibrated_profile(r.true_profile, residual, seed=11)
+    rms = _rms_mm(HandTracker(profile).process(r.t, r.accel, r.gyro), r.keypoints)
+    mean_tol, tip_tol = TOLERANCE_MM[realism]
+    assert rms.mean() < mean_tol, rms
+    assert rms[TIPS].mean() < tip_tol, rms
