@@ -308,12 +308,13 @@ class Transport:
         if self._closing:
             return
         self._closing = True
-        if self._thread is not None:
+        if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
             self._thread = None
-        if self._linked:
-            self._linked = False
-            self._disconnect()
+        with self._write_lock:
+            if self._linked:
+                self._linked = False
+                self._disconnect()
         self._set_health(Health.CLOSED)
         with self._cond:
             self._cond.notify_all()
@@ -626,11 +627,12 @@ class Transport:
         self._set_health(Health.DISCONNECTED if self._ever_linked else Health.CONNECTING)
 
     def _lose_link(self, exc: BaseException) -> None:
-        if not self._linked:
-            return
-        self._linked = False
+        with self._write_lock:  # no command may be half-written while the link closes
+            if not self._linked:
+                return
+            self._linked = False
+            self._disconnect()
         self._link_losses += 1
-        self._disconnect()
         self._schedule_retry(exc)
 
     def _request_relink(self) -> None:
