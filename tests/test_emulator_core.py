@@ -193,3 +193,19 @@ def test_bad_config_is_refused():
         DeviceConfig(side=3)
     with pytest.raises(ValueError, match="clock_start_us"):
         DeviceConfig(clock_start_us=1 << 32)
+
+
+def test_hand_simulator_presets_plug_in_as_motion():
+    from oolglove.emulator.options import MOTIONS, make_motion
+
+    assert make_motion("rest") is None
+    with pytest.raises(ValueError, match="motion must be one of"):
+        make_motion("dance")
+    motion = make_motion("grasp", "left", 200, seed=1)
+    core = DeviceCore(DeviceConfig(side=0), motion=motion)
+    core.poll(0.0)
+    core.handle(StartStream(seq=1), 0.0)
+    s = of([m for k in range(1, 11) for m in core.poll(0.1 * k)], ImuSample)
+    accel = np.stack([m.accel_mps2() for m in s])
+    assert np.linalg.norm(accel[:, 0], axis=1) == pytest.approx(9.81, abs=0.3)  # still start
+    assert "grasp" in MOTIONS

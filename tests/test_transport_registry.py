@@ -44,6 +44,7 @@ def test_parse_url():
         ("sim://right?rate=5000", r"rate='5000' is not an integer in \[50, 1000\]"),
         ("sim://right?drop=2", r"drop='2' is not a number in \[0.0, 1.0\]"),
         ("sim://right?device=nope", "no simulated device registered as 'nope'"),
+        ("sim://right?motion=dance", "motion must be one of rest, still"),
         ("replay:///no/such/file.oolraw", "no such capture file"),
         ("replay://", "needs a file"),
     ],

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from oolglove.emulator.options import MOTIONS
+
 
 def probability(text: str) -> float:
     try:
@@ -57,6 +59,9 @@ def add_device_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("emulated glove")
     g.add_argument("--side", choices=("right", "left"), default="right", help="glove side")
     g.add_argument("--rate", type=rate_hz, default=200, help="sample rate, Hz (default 200)")
+    g.add_argument("--motion", choices=MOTIONS, default="rest",
+                   help="what the hand does: rest (gentle finger flexion, default) or a hand "
+                   "simulator preset")
     g.add_argument("--clock-start", type=u32, default=0, metavar="US",
                    help="device clock at power-up, us (near 4294967295 to test the wrap)")
     g.add_argument("--drift-ppm", type=float, default=0.0, metavar="PPM",
@@ -86,7 +91,7 @@ def add_device_options(p: argparse.ArgumentParser) -> None:
 def build_device(args: argparse.Namespace, record: int = 0):
     """(DeviceCore, FaultConfig) from `add_device_options` arguments."""
     from oolglove.emulator.core import DeviceCore
-    from oolglove.emulator.options import build_configs
+    from oolglove.emulator.options import build_configs, make_motion
 
     device_cfg, faults = build_configs(
         side=args.side,
@@ -104,4 +109,5 @@ def build_device(args: argparse.Namespace, record: int = 0):
         drift_ppm=args.drift_ppm,
         seed=args.seed,
     )
-    return DeviceCore(device_cfg, record=record), faults
+    motion = make_motion(args.motion, args.side, args.rate, args.seed)
+    return DeviceCore(device_cfg, motion=motion, record=record), faults

@@ -81,6 +81,10 @@ class LiveView:
         self._shown = 0
 
     def final(self, t: Transport) -> None:
-        self.interrupt()
+        """The full block once more (in place on a TTY)."""
+        if self.tty:
+            self.show(t)
+            self.interrupt()
+            return
         self.out.write("\n".join(stats_lines(t, t.stats)) + "\n")
         self.out.flush()

@@ -7,6 +7,23 @@ from oolglove.emulator.core import DeviceConfig
 from oolglove.emulator.faults import FaultConfig
 
 SIDES = {"right": Side.RIGHT, "left": Side.LEFT}
+REST = "rest"
+# "rest": RestingHandMotion; the others are oolglove.sim presets (loaded on demand)
+MOTIONS = (REST, "still", "flex_extend", "pinch", "spread", "grasp", "typing", "random")
+
+
+def make_motion(name: str, side: str = "right", rate_hz: float = 200.0, seed: int = 0):
+    """A MotionSource by name: None for "rest" (the core's default), else the hand
+    simulator's error-free truth for that preset. Raises ValueError for unknown names."""
+    if name == REST:
+        return None
+    if name not in MOTIONS:
+        raise ValueError(f"motion must be one of {', '.join(MOTIONS)}, not {name!r}")
+    from oolglove.profile import CalibrationProfile
+    from oolglove.sim import Simulator
+
+    sim = Simulator(name, rate_hz=rate_hz, profile=CalibrationProfile.default(side), seed=seed)
+    return sim.motion_source()
 
 
 def parse_side(text: str) -> int:

@@ -9,14 +9,15 @@ URL target: ``right`` or ``left``. Query options (all optional):
     clock_start (device clock at power-up, us), drift_ppm, seed, record (keep the last N
     sent messages by seq in ``transport.device.core.emitted``),
     device (attach to a `SimDevice` registered with `register_sim_device`).
-Keyword-only: ``motion=`` a MotionSource (e.g. from oolglove.sim).
+    motion (``rest`` or a hand-simulator preset such as ``grasp``; see
+    `oolglove.emulator.options.MOTIONS`; as a keyword also any MotionSource object).
 """
 
 from __future__ import annotations
 
 from firmware_protocol import Message, StreamDecoder
 from oolglove.emulator.core import DeviceCore
-from oolglove.emulator.options import build_configs
+from oolglove.emulator.options import build_configs, make_motion
 from oolglove.emulator.sim_device import SimDevice, Unplugged
 from oolglove.transport.base import BadUrl, LinkLost, Transport
 from oolglove.transport.registry import Options, TransportUrl, register_scheme
@@ -104,6 +105,11 @@ def _from_url(url: TransportUrl, **options) -> SimTransport:
         device_cfg, faults = build_configs(side=side, **settings)
     except ValueError as exc:
         raise BadUrl(f"{url.raw!r}: {exc}") from None
+    if motion is None or isinstance(motion, str):
+        try:
+            motion = make_motion(motion or "rest", side, settings["rate"], settings["seed"])
+        except ValueError as exc:
+            raise BadUrl(f"{url.raw!r}: {exc}") from None
     core = DeviceCore(device_cfg, motion=motion, record=record)
     return SimTransport(SimDevice(core, faults), **common)
 
