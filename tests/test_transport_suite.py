@@ -156,9 +156,7 @@ def test_device_clock_wrap(make_glove):
 
 
 def test_corrupted_link_delivers_only_intact_frames(make_glove):
-    faults = FaultConfig(
-        drop=0.02, corrupt=0.05, delete=0.05, duplicate=0.05, reorder=0.05, seed=7
-    )
+    faults = FaultConfig(drop=0.02, corrupt=0.05, delete=0.05, duplicate=0.05, reorder=0.05, seed=7)
     g = make_glove(
         device=DeviceConfig(rate_hz=500), faults=faults, needs=("byte_faults", "frame_faults")
     )

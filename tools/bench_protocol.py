@@ -179,29 +179,47 @@ def main(argv: list[str] | None = None, out=sys.stdout) -> int:
                 "target_50k": "ok" if fps >= 50_000 else "BELOW",
             }
         )
-    print(f"1. StreamDecoder.feed throughput, one core ({args.frames} imu_sample frames, "
-          f"{len(data) / args.frames:.1f} B each)", file=out)
+    print(
+        f"1. StreamDecoder.feed throughput, one core ({args.frames} imu_sample frames, "
+        f"{len(data) / args.frames:.1f} B each)",
+        file=out,
+    )
     print(format_table(rows), file=out)
     print(file=out)
-    print("2. Bytes per frame (raw = header 4 + payload + CRC-32C 4; wire = COBS + 0x00)",
-          file=out)
+    print("2. Bytes per frame (raw = header 4 + payload + CRC-32C 4; wire = COBS + 0x00)", file=out)
     print(format_table(frame_sizes()), file=out)
     print(file=out)
-    print(f"3. Serial bandwidth, one glove (imu_sample + {STATUS_PER_S:g} device_status/s + "
-          f"{PONGS_PER_S:g} pong/s), 8N1 vs {BAUD} baud", file=out)
+    print(
+        f"3. Serial bandwidth, one glove (imu_sample + {STATUS_PER_S:g} device_status/s + "
+        f"{PONGS_PER_S:g} pong/s), 8N1 vs {BAUD} baud",
+        file=out,
+    )
     print(format_table(serial_bandwidth()), file=out)
-    print("   (a USB CDC glove ignores the baud rate; a real UART needs > 1 Mbaud for 1000 Hz)",
-          file=out)
+    print(
+        "   (a USB CDC glove ignores the baud rate; a real UART needs > 1 Mbaud for 1000 Hz)",
+        file=out,
+    )
     print(file=out)
     can_rows = can_load()
     if can_rows is None:
-        print("4. CAN bus load: skipped (firmware_protocol.can.bus_load_table not available)",
-              file=out)
+        print(
+            "4. CAN bus load: skipped (firmware_protocol.can.bus_load_table not available)",
+            file=out,
+        )
     else:
-        print("4. CAN bus load per glove at 200 Hz (firmware_protocol.can.bus_load_table)",
-              file=out)
-        cols = ["link", "rate_hz", "frames_per_sample", "data_bytes_per_sample",
-                "us_per_sample_worst", "load_pct_worst", "load_pct_typical", "gloves_at_80pct"]
+        print(
+            "4. CAN bus load per glove at 200 Hz (firmware_protocol.can.bus_load_table)", file=out
+        )
+        cols = [
+            "link",
+            "rate_hz",
+            "frames_per_sample",
+            "data_bytes_per_sample",
+            "us_per_sample_worst",
+            "load_pct_worst",
+            "load_pct_typical",
+            "gloves_at_80pct",
+        ]
         cols = [c for c in cols if c in can_rows[0]] or None
         print(format_table(can_rows, cols), file=out)
     return 0

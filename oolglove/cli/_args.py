@@ -59,32 +59,82 @@ def add_device_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("emulated glove")
     g.add_argument("--side", choices=("right", "left"), default="right", help="glove side")
     g.add_argument("--rate", type=rate_hz, default=200, help="sample rate, Hz (default 200)")
-    g.add_argument("--motion", choices=MOTIONS, default="rest",
-                   help="what the hand does: rest (gentle finger flexion, default) or a hand "
-                   "simulator preset")
-    g.add_argument("--clock-start", type=u32, default=0, metavar="US",
-                   help="device clock at power-up, us (near 4294967295 to test the wrap)")
-    g.add_argument("--drift-ppm", type=float, default=0.0, metavar="PPM",
-                   help="device clock rate error, ppm")
+    g.add_argument(
+        "--motion",
+        choices=MOTIONS,
+        default="rest",
+        help="what the hand does: rest (gentle finger flexion, default) or a hand simulator preset",
+    )
+    g.add_argument(
+        "--clock-start",
+        type=u32,
+        default=0,
+        metavar="US",
+        help="device clock at power-up, us (near 4294967295 to test the wrap)",
+    )
+    g.add_argument(
+        "--drift-ppm", type=float, default=0.0, metavar="PPM", help="device clock rate error, ppm"
+    )
     f = p.add_argument_group("fault injection (seeded)")
-    f.add_argument("--drop", type=probability, default=0.0, metavar="P",
-                   help="drop frames with probability P")
-    f.add_argument("--corrupt", type=probability, default=0.0, metavar="P",
-                   help="flip 1-3 random bits in a frame with probability P")
-    f.add_argument("--delete", type=probability, default=0.0, metavar="P",
-                   help="delete 1-3 random bytes of a frame with probability P")
-    f.add_argument("--duplicate", type=probability, default=0.0, metavar="P",
-                   help="send a frame twice with probability P")
-    f.add_argument("--reorder", type=probability, default=0.0, metavar="P",
-                   help="swap a frame with the next with probability P")
-    f.add_argument("--jitter", type=non_negative, default=0.0, metavar="MS",
-                   help="sample timestamp jitter, +- milliseconds")
-    f.add_argument("--unplug-after", type=non_negative, default=None, metavar="S",
-                   help="close the port S seconds after start")
-    f.add_argument("--replug-after", type=non_negative, default=0.5, metavar="S",
-                   help="re-open it S seconds later (default 0.5)")
-    f.add_argument("--clock-jump", type=non_negative, default=None, metavar="S",
-                   help="the device reboots (clock and frame counter restart) at S seconds")
+    f.add_argument(
+        "--drop", type=probability, default=0.0, metavar="P", help="drop frames with probability P"
+    )
+    f.add_argument(
+        "--corrupt",
+        type=probability,
+        default=0.0,
+        metavar="P",
+        help="flip 1-3 random bits in a frame with probability P",
+    )
+    f.add_argument(
+        "--delete",
+        type=probability,
+        default=0.0,
+        metavar="P",
+        help="delete 1-3 random bytes of a frame with probability P",
+    )
+    f.add_argument(
+        "--duplicate",
+        type=probability,
+        default=0.0,
+        metavar="P",
+        help="send a frame twice with probability P",
+    )
+    f.add_argument(
+        "--reorder",
+        type=probability,
+        default=0.0,
+        metavar="P",
+        help="swap a frame with the next with probability P",
+    )
+    f.add_argument(
+        "--jitter",
+        type=non_negative,
+        default=0.0,
+        metavar="MS",
+        help="sample timestamp jitter, +- milliseconds",
+    )
+    f.add_argument(
+        "--unplug-after",
+        type=non_negative,
+        default=None,
+        metavar="S",
+        help="close the port S seconds after start",
+    )
+    f.add_argument(
+        "--replug-after",
+        type=non_negative,
+        default=0.5,
+        metavar="S",
+        help="re-open it S seconds later (default 0.5)",
+    )
+    f.add_argument(
+        "--clock-jump",
+        type=non_negative,
+        default=None,
+        metavar="S",
+        help="the device reboots (clock and frame counter restart) at S seconds",
+    )
     f.add_argument("--seed", type=int, default=0, help="random seed for the faults")
 
 

@@ -21,8 +21,13 @@ def add_parser(sub) -> None:
         description="Run an emulated glove on a pseudo-terminal, read it back through the "
         "serial transport and show live statistics for a few seconds.",
     )
-    p.add_argument("--duration", type=positive, default=4.0, metavar="S",
-                   help="how long to stream, s (default 4)")
+    p.add_argument(
+        "--duration",
+        type=positive,
+        default=4.0,
+        metavar="S",
+        help="how long to stream, s (default 4)",
+    )
     add_device_options(p)
     p.set_defaults(func=run)
 

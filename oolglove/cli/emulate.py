@@ -25,10 +25,18 @@ def add_parser(sub) -> None:
     front = p.add_mutually_exclusive_group()
     front.add_argument("--pty", action="store_true", help="serial (COBS) on a pty (default)")
     front.add_argument("--slcan", action="store_true", help="CAN frames over slcan on a pty")
-    p.add_argument("--link", metavar="PATH",
-                   help="keep a symlink at PATH pointing at the current pty (survives re-plug)")
-    p.add_argument("--duration", type=non_negative, default=None, metavar="S",
-                   help="stop after S seconds (default: run until Ctrl-C)")
+    p.add_argument(
+        "--link",
+        metavar="PATH",
+        help="keep a symlink at PATH pointing at the current pty (survives re-plug)",
+    )
+    p.add_argument(
+        "--duration",
+        type=non_negative,
+        default=None,
+        metavar="S",
+        help="stop after S seconds (default: run until Ctrl-C)",
+    )
     add_device_options(p)
     p.set_defaults(func=run)
 

@@ -23,15 +23,30 @@ def add_parser(sub) -> None:
         "replay://FILE, slcan://..., can://...), start streaming and show live statistics.",
     )
     p.add_argument("url", help="transport URL, e.g. serial:///dev/ttyACM0?baud=921600")
-    p.add_argument("--duration", type=non_negative, default=None, metavar="S",
-                   help="stop after S seconds (default: until Ctrl-C or end of a replay)")
+    p.add_argument(
+        "--duration",
+        type=non_negative,
+        default=None,
+        metavar="S",
+        help="stop after S seconds (default: until Ctrl-C or end of a replay)",
+    )
     p.add_argument("--hex", action="store_true", help="print every frame as hex")
-    p.add_argument("--rate", type=rate_hz, default=None, metavar="HZ",
-                   help="ask the device for this sample rate first")
+    p.add_argument(
+        "--rate",
+        type=rate_hz,
+        default=None,
+        metavar="HZ",
+        help="ask the device for this sample rate first",
+    )
     p.add_argument("--no-start", action="store_true", help="do not send start_stream")
     p.add_argument("--capture", metavar="FILE", help="write the raw link bytes to FILE (oolraw)")
-    p.add_argument("--interval", type=positive, default=None, metavar="S",
-                   help="refresh period, s (default 0.25 on a TTY, 1.0 otherwise)")
+    p.add_argument(
+        "--interval",
+        type=positive,
+        default=None,
+        metavar="S",
+        help="refresh period, s (default 0.25 on a TTY, 1.0 otherwise)",
+    )
     p.set_defaults(func=run)
 
 

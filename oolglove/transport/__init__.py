@@ -1,10 +1,10 @@
 """Transports: a glove opened from a URL (serial://, slcan://, can://, sim://, replay://).
 
-    from oolglove.transport import open_transport
-    with open_transport("sim://right?rate=200") as glove:
-        glove.start_stream()
-        for r in glove.samples():
-            accel = r.message.accel_mps2(glove.ranges)   # (6, 3) m/s^2
+from oolglove.transport import open_transport
+with open_transport("sim://right?rate=200") as glove:
+    glove.start_stream()
+    for r in glove.samples():
+        accel = r.message.accel_mps2(glove.ranges)   # (6, 3) m/s^2
 """
 
 from oolglove.transport.base import (
