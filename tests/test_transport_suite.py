@@ -18,9 +18,11 @@ from firmware_protocol import (
     DeviceStatus,
     ImuSample,
     Pong,
+    ProtocolError,
     Result,
     SetRate,
     StartStream,
+    decode_frame,
 )
 from oolglove.emulator.check import SentCheck
 from oolglove.emulator.core import DeviceConfig
@@ -155,11 +157,32 @@ def test_device_clock_wrap(make_glove):
     assert len({r.epoch for r in got}) == 1  # a wrap is not a reboot
 
 
+def intact_frames(chunks: list[bytes]) -> list[int]:
+    """Seqs of the chunks that reached the wire intact and delimited from their predecessor,
+    minus those a receiver must drop as duplicate or late (seq not above all before)."""
+    out: list[int] = []
+    newest = -1
+    prev_delimited = True
+    for c in chunks:
+        if prev_delimited and c.count(0) == 1 and c.endswith(b"\x00"):
+            try:
+                seq = decode_frame(c).seq
+            except ProtocolError:
+                seq = -1
+            if seq > newest:
+                out.append(seq)
+            newest = max(newest, seq)
+        prev_delimited = c.endswith(b"\x00")
+    return out
+
+
 def test_corrupted_link_delivers_only_intact_frames(make_glove):
     faults = FaultConfig(drop=0.02, corrupt=0.05, delete=0.05, duplicate=0.05, reorder=0.05, seed=7)
     g = make_glove(
         device=DeviceConfig(rate_hz=500), faults=faults, needs=("byte_faults", "frame_faults")
     )
+    wire: list[bytes] = []
+    g.front_end.frame_tap = wire.append
     check = SentCheck(g.core)
     with open_transport(g.url) as t:
         t.start_stream()
@@ -168,9 +191,14 @@ def test_corrupted_link_delivers_only_intact_frames(make_glove):
         c = t.decoder.counters
     got = samples(rs)
     assert check.mismatches == 0 and check.unknown == 0
-    assert len(got) > 0.6 * 500 * 1.3  # the stream resynchronises after every bad frame
+    assert len(got) > 0.6 * 500 * 1.3
     seqs = [r.message.seq for r in rs]
     assert all(0 < (b - a) % 65536 < 32768 for a, b in itertools.pairwise(seqs))
+    # resynchronisation: every frame that arrived intact after a delimiter was delivered
+    last = seqs[-1]
+    expected = [q for q in intact_frames(wire) if q <= last]
+    missing = sorted(set(expected) - set(seqs))
+    assert missing == [], f"{len(missing)} intact frames not delivered: {missing[:10]}"
     assert s.crc_errors + s.framing_errors > 10  # the faults did hit the link
     assert c.duplicates > 0 and c.frames_lost > 0
     assert c.out_of_order > 0

@@ -17,7 +17,9 @@ To add a back end (CAN engineer: slcan over a pty, virtual CAN):
    feature a back end lacks are skipped for it.
 
 The handle (`EmulatedGlove`) needs: ``url``, ``core`` (the `DeviceCore`, recording what it
-sent by seq), ``unplug(replug_after_s)``, ``replug()``, ``stop()``. `PtyEmulator`,
+sent by seq), ``unplug(replug_after_s)``, ``replug()``, ``stop()``; for "byte_faults" its
+``front_end.frame_tap`` (a callable, set by the test, given every byte chunk as written to
+the link) lets the suite check that every intact frame was delivered. `PtyEmulator`,
 `SimDevice` and `SlcanEmulator` provide the first ones directly.
 """
 

@@ -60,7 +60,7 @@ class PtyEmulator:
         self.tx_dropped = 0  # frames not sent: buffer full, or no host had the port open
         self.host_open = False  # a host has the slave open (seen at the last read attempt)
         self.unplugs = 0
-        self.on_frame: Callable[[bytes], None] | None = None  # tap on every frame written
+        self.frame_tap: Callable[[bytes], None] | None = None  # sees every chunk written
         self._master: int | None = None
         self._slave: int | None = None
         self._tx = bytearray()
@@ -234,8 +234,8 @@ class PtyEmulator:
                 continue
             self._tx += chunk
             self.frames_sent += 1
-            if self.on_frame is not None:
-                self.on_frame(chunk)
+            if self.frame_tap is not None:
+                self.frame_tap(chunk)
 
     def _flush(self) -> None:
         while self._tx:

@@ -39,6 +39,7 @@ class SimDevice:
         self.clock = clock
         self.unplugs = 0
         self.frames_sent = 0
+        self.frame_tap: Callable[[bytes], None] | None = None  # sees every chunk sent
         self._lock = threading.RLock()
         self._started: float | None = None
         self._plugged = True
@@ -145,4 +146,6 @@ class SimDevice:
             for chunk in self.frame_faults.apply(encode(m)):
                 out += chunk
                 self.frames_sent += 1
+                if self.frame_tap is not None:
+                    self.frame_tap(chunk)
         return bytes(out)
