@@ -105,3 +105,19 @@ def test_demo_streams_and_exits_0():
     assert "0 differing from what the emulator sent" in p.stdout
     assert re.search(r"summary: \d+ samples", p.stdout)
     assert "hand module accel: [0.0, 0.0, 9.81]" in p.stdout
+
+
+def test_emulate_slcan_front_end():
+    pytest.importorskip("oolglove.emulator.slcan")
+    p = run("emulate", "--slcan", "--duration", "0.5")
+    assert p.returncode == 0, p.stderr
+    assert re.search(r"open it with: oolglove inspect slcan:///dev/pts/\d+", p.stdout)
+
+
+def test_emulate_slcan_missing_module_is_a_clear_error(monkeypatch, capsys):
+    from oolglove.cli.main import main
+
+    monkeypatch.setitem(sys.modules, "oolglove.emulator.slcan", None)  # import fails
+    with pytest.raises(SystemExit) as exc:
+        main(["emulate", "--slcan", "--duration", "0.1"])
+    assert "--slcan needs the slcan front end" in str(exc.value.code)

@@ -8,6 +8,7 @@ same ``start()``, ``stop()``, ``path`` and ``device_path`` as `PtyEmulator`.
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 import time
 
@@ -44,7 +45,7 @@ def add_parser(sub) -> None:
 def _front_end(args: argparse.Namespace, core, faults):
     if args.slcan:
         try:
-            from oolglove.emulator import slcan
+            slcan = importlib.import_module("oolglove.emulator.slcan")
         except ImportError as exc:
             raise SystemExit(
                 f"oolglove emulate: --slcan needs the slcan front end "
