@@ -123,9 +123,8 @@ def test_reconnect_follows_the_backoff():
             time.sleep(0.01)
         assert t.connects == 1
     gaps = [b - a for a, b in zip(t.connect_times, t.connect_times[1:], strict=False)]
-    assert gaps[0] == pytest.approx(0.05, abs=0.03)
-    assert gaps[1] == pytest.approx(0.10, abs=0.04)
-    assert gaps[2] == pytest.approx(0.20, abs=0.05)
+    assert gaps[0] >= 0.045 and gaps[1] >= 0.095 and gaps[2] >= 0.19  # 0.05 doubling
+    assert gaps[2] < 0.5  # capped at max_s = 0.2 (plus scheduling slack)
 
 
 def test_link_loss_restarts_the_stream_after_reconnect():

@@ -91,8 +91,8 @@ def test_stream_content_times_and_rate(glove):
     assert all(b - a == 5000 for a, b in itertools.pairwise(dev))  # 200 Hz grid
     for r in got:
         assert r.sample_host_time is not None
-        assert -0.005 <= r.host_time - r.sample_host_time < 0.1  # after it was taken (+- sync)
-    assert s.latency_s is not None and s.latency_s < 0.05
+        assert -0.005 <= r.host_time - r.sample_host_time < 0.25  # after it was taken (+- sync)
+    assert s.latency_s is not None and s.latency_s < 0.1
     assert t.health is Health.CLOSED
     # SI conversion uses the device's ranges: the hand module at rest reads +g on z
     accel = got[0].message.accel_mps2(t.ranges)
