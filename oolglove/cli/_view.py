@@ -41,7 +41,7 @@ def stats_lines(t: Transport, s: TransportStats) -> list[str]:
         f"other {s.other_errors}   reconnects {s.reconnects}  resyncs {s.resyncs}",
         f"sync    offset {offset}  drift {drift}  rtt {_ms(s.rtt_s)}  "
         f"latency {_ms(s.latency_s)}  reboots {s.reboots}",
-    ]
+    ] + ([f"counts  {'  '.join(f'{k} {v}' for k, v in s.extra.items())}"] if s.extra else [])
 
 
 def plain_line(t: Transport, s: TransportStats) -> str:

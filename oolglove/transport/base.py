@@ -171,6 +171,7 @@ class TransportStats:
     rtt_s: float | None  # ping round trip, seconds
     latency_s: float | None  # mean (host arrival - sample instant) over the window, seconds
     reboots: int  # device reboots seen by time sync / uptime
+    extra: dict = field(default_factory=dict)  # transport-specific counters (_extra_stats)
 
     @property
     def drops(self) -> int:
@@ -278,7 +279,7 @@ class Transport:
         raise NotImplementedError
 
     def _extra_stats(self) -> dict:
-        """Transport-specific counters for `describe` (optional)."""
+        """Transport-specific counters shown in ``stats.extra`` (optional hook)."""
         return {}
 
     # ------------------------------------------------------------------ lifecycle
@@ -518,6 +519,7 @@ class Transport:
             rtt_s=_finite(ts.rtt_s),
             latency_s=sum(lat) / len(lat) if lat else None,
             reboots=ts.reboots,
+            extra=dict(self._extra_stats()),
         )
 
     # ------------------------------------------------------------------ the I/O loop

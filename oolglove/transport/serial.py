@@ -90,6 +90,9 @@ class SerialTransport(Transport):
             raise LinkLost(f"serial://{self.path}: write failed: {exc}") from None
         self.bytes_out += len(frame)
 
+    def _extra_stats(self) -> dict:
+        return {"bytes_in": self.bytes_in, "bytes_out": self.bytes_out}
+
 
 def _from_url(url: TransportUrl, **options) -> SerialTransport:
     opts = Options(url, options)
