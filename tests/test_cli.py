@@ -121,3 +121,10 @@ def test_emulate_slcan_missing_module_is_a_clear_error(monkeypatch, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["emulate", "--slcan", "--duration", "0.1"])
     assert "--slcan needs the slcan front end" in str(exc.value.code)
+
+
+def test_inspect_of_an_absent_device_exits_1(tmp_path):
+    p = run("inspect", f"serial://{tmp_path / 'ttyNONE'}", "--duration", "0.6")
+    assert p.returncode == 1
+    assert "nothing received" in p.stderr and "Traceback" not in p.stderr
+    assert "connecting" in p.stdout

@@ -3,7 +3,7 @@
 Shows rate per module, drops, CRC and framing errors, time-sync offset and drift, latency;
 refreshes a few times a second on a TTY and prints one plain line a second otherwise.
 ``--hex`` prints every frame (type, seq, bytes); ``--capture FILE`` writes the raw bytes to
-an oolraw file that ``replay://FILE`` plays back.
+an oolraw file that ``replay://FILE`` plays back. Exit status 1 when nothing was received.
 """
 
 from __future__ import annotations
@@ -94,9 +94,13 @@ def run(args: argparse.Namespace) -> int:
                     view.show(glove)
                     next_show += interval
             view.final(glove)
+            received = glove.stats.messages
     except KeyboardInterrupt:
-        pass
+        return 0
     finally:
         if capture is not None:
             capture.close()
+    if received == 0:
+        print(f"oolglove inspect: nothing received from {args.url}", file=sys.stderr)
+        return 1
     return 0
