@@ -221,8 +221,6 @@ class HandTracker:
 
     def _check_frame(self, t, accel, gyro, present, saturated):
         """`_check` for one frame, with less overhead (update() runs at the stream rate)."""
-        if present is not None or saturated is not None:
-            return self._check(t, accel, gyro, present, saturated, None)
         try:
             t = float(t)
         except (TypeError, ValueError):
@@ -236,18 +234,23 @@ class HandTracker:
         a = _as_frame("accel", accel, (N_MODULES, 3))
         g = _as_frame("gyro", gyro, (N_MODULES, 3))
         ok = np.isfinite(a + g).all(-1)
+        if present is not None:
+            ok &= _as_frame("present", present, (N_MODULES,)).astype(bool)
         if not ok.all():
             a = np.where(ok[:, None], a, 0.0)
             g = np.where(ok[:, None], g, 0.0)
-        no_flags = np.zeros(N_MODULES, bool)
-        return (
-            t,
-            (a - self._accel_bias) / self._accel_scale,
-            g - self._gyro_bias,
-            ok,
-            no_flags,
-            no_flags,
-        )
+        if saturated is None:
+            sat_a = sat_g = np.zeros(N_MODULES, bool)
+        else:
+            sat = np.asarray(saturated)
+            if sat.shape != (N_MODULES, 2):
+                raise TrackerInputError(
+                    f"saturated: expected shape {(N_MODULES, 2)} (accel, gyro flags), "
+                    f"got {sat.shape}"
+                )
+            sat_a, sat_g = sat[:, 0].astype(bool), sat[:, 1].astype(bool)
+        a = (a - self._accel_bias) / self._accel_scale
+        return t, a, g - self._gyro_bias, ok, sat_a, sat_g
 
     # ------------------------------------------------------------------ start rule
     def _set_mounts(self, q_seg_sensor: np.ndarray) -> None:

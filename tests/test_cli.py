@@ -105,6 +105,9 @@ def test_demo_streams_and_exits_0():
     assert "0 differing from what the emulator sent" in p.stdout
     assert re.search(r"summary: \d+ samples", p.stdout)
     assert "hand module accel: [0.0, 0.0, 9.81]" in p.stdout
+    m = re.search(r"tracked (\d+) frames \(motion typing\)", p.stdout)
+    assert m and int(m.group(1)) > 100, p.stdout
+    assert "thumb-index tip distance" in p.stdout
 
 
 def test_emulate_slcan_front_end():

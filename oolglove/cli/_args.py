@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from oolglove.emulator.options import MOTIONS
+from oolglove.emulator.options import DEFAULT_MOTION, MOTIONS
 
 
 def probability(text: str) -> float:
@@ -62,8 +62,9 @@ def add_device_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--motion",
         choices=MOTIONS,
-        default="rest",
-        help="what the hand does: rest (gentle finger flexion, default) or a hand simulator preset",
+        default=DEFAULT_MOTION,
+        help=f"what the hand does: a hand simulator preset (default {DEFAULT_MOTION}) or rest "
+        "(a still hand with gentle finger flexion)",
     )
     g.add_argument(
         "--clock-start",

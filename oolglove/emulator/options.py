@@ -10,6 +10,9 @@ SIDES = {"right": Side.RIGHT, "left": Side.LEFT}
 REST = "rest"
 # "rest": RestingHandMotion; the others are oolglove.sim presets (loaded on demand)
 MOTIONS = (REST, "still", "flex_extend", "pinch", "spread", "grasp", "typing", "random")
+#: what an emulated glove does unless told otherwise: the hand simulator's typing-like motion
+#: with whole-hand rotation and translation, starting with >= 1 s still in the flat pose
+DEFAULT_MOTION = "typing"
 
 
 def make_motion(name: str, side: str = "right", rate_hz: float = 200.0, seed: int = 0):

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from firmware_protocol import Message, StreamDecoder
 from oolglove.emulator.core import DeviceCore
-from oolglove.emulator.options import build_configs, make_motion
+from oolglove.emulator.options import DEFAULT_MOTION, build_configs, make_motion
 from oolglove.emulator.sim_device import SimDevice, Unplugged
 from oolglove.transport.base import BadUrl, LinkLost, Transport
 from oolglove.transport.registry import Options, TransportUrl, register_scheme
@@ -107,7 +107,7 @@ def _from_url(url: TransportUrl, **options) -> SimTransport:
         raise BadUrl(f"{url.raw!r}: {exc}") from None
     if motion is None or isinstance(motion, str):
         try:
-            motion = make_motion(motion or "rest", side, settings["rate"], settings["seed"])
+            motion = make_motion(motion or DEFAULT_MOTION, side, settings["rate"], settings["seed"])
         except ValueError as exc:
             raise BadUrl(f"{url.raw!r}: {exc}") from None
     core = DeviceCore(device_cfg, motion=motion, record=record)
