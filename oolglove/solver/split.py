@@ -26,6 +26,7 @@ so one frame at a time and a whole batch give the same result.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,6 +65,9 @@ class SplitEstimator:
         self._l0 = kin.lengths[:, 0]  # (5,) first bone
         self._r = np.asarray(r_sensor, float)
         self._p0 = np.asarray(p_hand_sensor, float)
+        # the same constants as floats, for the per-frame path (`_run_one`)
+        self._consts = (setup.mcp_share.tolist(), self._base.tolist(), self._l0.tolist(),
+                        self._r.tolist(), self._p0.tolist())  # fmt: skip
         self.reset()
 
     def reset(self) -> None:
@@ -150,6 +154,8 @@ class SplitEstimator:
         p = self.params
         m0 = self.setup.mcp_share
         n = t.shape[0]
+        if n == 1:
+            return self._run_one(t, R_WH, R_rel, sa, beta, f_W, valid)
         th = m0 * beta
         cs, sn = np.cos(sa), np.sin(sa)
         cth, sth = np.cos(th), np.sin(th)
@@ -170,9 +176,6 @@ class SplitEstimator:
         if F.shape[0] < 3:
             return self._shares(np.broadcast_to(self._sum, (n, 45)))
         fresh = self._rows_from(F)  # row j is centred on F[j + 1]
-        if n == 1:  # streaming: running window sum
-            self._push_row(fresh[-1])
-            return self._shares(self._sum[None])
         old = self._ring_rows()
         rows = np.concatenate([old, fresh])
         # new frame i uses the rows centred on frames before it: rows [lo, hi)
@@ -182,3 +185,59 @@ class SplitEstimator:
         np.cumsum(rows, axis=0, out=C[1:])
         self._set_ring(rows)
         return self._shares(C[hi] - C[lo])
+
+    def _run_one(self, t, R_WH, R_rel, sa, beta, f_W, valid) -> np.ndarray:
+        """`run` for one frame in plain float arithmetic: the same formulas as the vectorised
+        path (`_rows_from`, `_shares`) without numpy's per-call overhead, for update()."""
+        m0, base, l0, rs, p0 = self._consts
+        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = R_WH[0].tolist()
+        Rr, sal, bl = R_rel[0].tolist(), sa[0].tolist(), beta[0].tolist()
+        fw, vl = f_W[0].tolist(), valid[0].tolist()
+        X: list[float] = []
+        DX: list[float] = []
+        DA: list[float] = []
+        g0 = fw[0]
+        for c in range(5):
+            th = m0[c] * bl[c]
+            cs, sn, cth, sth = math.cos(sal[c]), math.sin(sal[c]), math.cos(th), math.sin(th)
+            (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = Rr[c]
+            s0, s1, s2 = rs[c]
+            L = l0[c]
+            px = base[c][0] + L * (cs * cth) + ((r00 * s0 + r01 * s1 + r02 * s2) - p0[0])
+            py = base[c][1] + L * (sn * cth) + ((r10 * s0 + r11 * s1 + r12 * s2) - p0[1])
+            pz = base[c][2] + L * -sth + ((r20 * s0 + r21 * s1 + r22 * s2) - p0[2])
+            k = L * bl[c]
+            qx, qy, qz = k * (-cs * sth), k * (-sn * sth), k * -cth
+            X += (a00 * px + a01 * py + a02 * pz, a10 * px + a11 * py + a12 * pz,
+                  a20 * px + a21 * py + a22 * pz)  # fmt: skip
+            DX += (a00 * qx + a01 * qy + a02 * qz, a10 * qx + a11 * qy + a12 * qz,
+                   a20 * qx + a21 * qy + a22 * qz)  # fmt: skip
+            gc = fw[c + 1]
+            DA += (gc[0] - g0[0], gc[1] - g0[1], gc[2] - g0[2])
+        new = [float(t[0]), *X, *DX, *DA, *(1.0 if v else 0.0 for v in vl)]
+        if not all(map(math.isfinite, new)):  # missing modules hold NaN; rows are masked
+            new = [v if math.isfinite(v) else 0.0 for v in new]
+        prev = [] if self._frames is None else self._frames.tolist()
+        self._frames = np.array([*prev[-1:], new])
+        if len(prev) < 2:
+            return self._shares(np.broadcast_to(self._sum, (1, 45)))
+        f0, f1, f2 = prev[-2], prev[-1], new
+        h1, h2 = f1[0] - f0[0], f2[0] - f1[0]
+        w = 2.0 / (h1 + h2)
+        dt_ok = h1 <= self.params.max_dt and h2 <= self.params.max_dt
+        row = [0.0] * 45
+        for c in range(5):
+            ok = f0[46 + c] * f1[46 + c] * f2[46 + c] * (1.0 if dt_ok else 0.0)
+            jr = jj = 0.0
+            for i in range(3 * c, 3 * c + 3):
+                x, d = 1 + i, 16 + i
+                d2x = w * ((f2[x] - f1[x]) / h2 - (f1[x] - f0[x]) / h1)
+                d2d = w * ((f2[d] - f1[d]) / h2 - (f1[d] - f0[d]) / h1)
+                J = d2d * ok
+                r = (f1[31 + i] - d2x) * ok
+                row[10 + i], row[25 + i] = J, r
+                jr += J * r
+                jj += J * J
+            row[c], row[5 + c], row[40 + c] = jr, jj, ok
+        self._push_row(np.array(row))
+        return self._shares(self._sum[None])
