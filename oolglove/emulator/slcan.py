@@ -29,14 +29,11 @@ them). ``unplug_after_s`` closes the pty as unplugging the adapter would.
 
 from __future__ import annotations
 
-import contextlib
 import errno
 import os
-import select
 import sys
 import threading
 import time
-import tty
 from collections.abc import Callable
 
 from firmware_protocol import Message
@@ -53,6 +50,7 @@ from firmware_protocol.can import (
 )
 from oolglove.emulator.core import DeviceCore
 from oolglove.emulator.faults import FaultConfig, FrameFaults
+from oolglove.emulator.ptylink import PtyLink
 
 TX_LIMIT = 1 << 16  # bytes queued for the pty before new frames are dropped
 OK = b"\r"
@@ -216,7 +214,7 @@ def parse_transmit(line: str) -> _Frame:
     return _Frame(cid, bytes.fromhex(hex_data), extended, fd, False)
 
 
-class SlcanEmulator:
+class SlcanEmulator(PtyLink):
     """The glove behind an emulated slcan USB-CAN adapter on a pseudo-terminal.
 
     core: the glove (default `DeviceCore()`, a right glove at 200 Hz).
@@ -227,7 +225,12 @@ class SlcanEmulator:
     clock: time source, seconds (default time.monotonic).
 
     Use as a context manager or ``start()`` / ``stop()``; the host opens `path`.
+    ``unplug()`` pulls the adapter: the pty closes, the channel with it.
     """
+
+    tx_limit = TX_LIMIT
+    keep_slave = True  # the adapter, not the host, holds the line: the master never reads EIO
+    thread_name = "oolglove-slcan"
 
     def __init__(
         self,
@@ -240,13 +243,9 @@ class SlcanEmulator:
         tick_s: float = 0.002,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        self.core = core or DeviceCore()
-        self.glove = CanGlove(self.core, node, fd, faults)
-        self.faults = self.glove.faults
-        self.link_path = link_path
-        self.tick_s = tick_s
-        self.clock = clock
-        self.device_path: str | None = None
+        core = core or DeviceCore()
+        self.glove = CanGlove(core, node, fd, faults)
+        super().__init__(core, self.glove.faults, link_path, tick_s, clock)
         self.channel_open = False
         self.listen_only = False
         self.bitrate_code: str | None = None
@@ -255,30 +254,11 @@ class SlcanEmulator:
         self.commands: list[str] = []  # every adapter command line seen (not transmits)
         self.frames_to_host = 0
         self.frames_from_host = 0
-        self.tx_dropped = 0
-        self.unplugs = 0
-        self._master: int | None = None
-        self._slave: int | None = None
         self._rx = bytearray()
-        self._tx = bytearray()
-        self._lock = threading.RLock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._replug_at: float | None = None
-        self._unplug_at: float | None = None
 
     @property
     def node(self) -> int:
         return self.glove.node
-
-    @property
-    def path(self) -> str:
-        """The path a host should open: the symlink if any, else the current pty."""
-        if self.link_path:
-            return self.link_path
-        if self.device_path is None:
-            raise RuntimeError("emulator not started")
-        return self.device_path
 
     @property
     def url(self) -> str:
@@ -287,117 +267,33 @@ class SlcanEmulator:
         return f"slcan://{self.path}?{q}"
 
     @property
-    def plugged(self) -> bool:
-        return self._master is not None
-
-    @property
     def frames_sent(self) -> int:
         """CAN frames written to the host (as `PtyEmulator.frames_sent` counts frames)."""
         return self.frames_to_host
 
-    def start(self) -> SlcanEmulator:
-        now = self.clock()
-        if self.faults.unplug_after_s is not None:
-            self._unplug_at = now + self.faults.unplug_after_s
-        self._plug()
-        with self._lock:
-            self.core.poll(now)  # power up now: the clock starts here
-        self._thread = threading.Thread(target=self._run, name="oolglove-slcan", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
-        self._unplug_now()
-
-    def __enter__(self) -> SlcanEmulator:
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
-
-    def unplug(self, replug_after_s: float | None = None) -> None:
-        """Pull the adapter: close the pty; re-plug after ``replug_after_s`` (None: only on
-        replug())."""
-        with self._lock:
-            self._unplug_now()
-            self.unplugs += 1
-            self._replug_at = None if replug_after_s is None else self.clock() + replug_after_s
-
-    def replug(self) -> None:
-        with self._lock:
-            self._replug_at = None
-            if self._master is None:
-                self._plug()
-
-    def run_for(self, duration_s: float | None) -> None:
-        """Block for ``duration_s`` seconds (None: until interrupted)."""
-        end = None if duration_s is None else self.clock() + duration_s
-        while end is None or self.clock() < end:
-            time.sleep(0.05 if end is None else max(0.0, min(0.05, end - self.clock())))
-
-    # -------------------------------------------------------------- pty
-
-    def _plug(self) -> None:
-        master, slave = os.openpty()
-        tty.setraw(slave)
-        os.set_blocking(master, False)
-        self._master, self._slave = master, slave
-        self.device_path = os.ttyname(slave)
+    def _on_plug(self) -> None:
         self._rx.clear()
-        self._tx.clear()
         self.channel_open = False  # a freshly plugged adapter starts closed
-        if self.link_path:
-            tmp = f"{self.link_path}.tmp{os.getpid()}"
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tmp)
-            os.symlink(self.device_path, tmp)
-            os.replace(tmp, self.link_path)
 
-    def _unplug_now(self) -> None:
-        with self._lock:
-            if self.link_path:
-                with contextlib.suppress(FileNotFoundError):
-                    os.unlink(self.link_path)
-            for fd in (self._master, self._slave):
-                if fd is not None:
-                    with contextlib.suppress(OSError):
-                        os.close(fd)
-            self._master = self._slave = None
-            self._tx.clear()
-            self.channel_open = False
+    def _on_unplug(self) -> None:
+        self.channel_open = False
 
     # -------------------------------------------------------------- the loop
 
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            now = self.clock()
-            if self._unplug_at is not None and now >= self._unplug_at:
-                self._unplug_at = None
-                self.unplug(self.faults.replug_after_s)
-            if self._replug_at is not None and now >= self._replug_at:
-                self.replug()
-            master = self._master
-            if master is None:
-                with self._lock:
-                    self.glove.poll(now)  # the glove runs on; nothing reaches the host
-                time.sleep(self.tick_s)
-                continue
-            wait = max(0.0, min(self.tick_s, self.core.next_due(now) - now))
-            try:
-                readable, _, _ = select.select([master], [master] if self._tx else [], [], wait)
-            except (OSError, ValueError):
-                continue  # closed under us by unplug()
-            with self._lock:
-                if self._master is None:
-                    continue
-                if readable:
-                    self._read_host()
-                self._send(self.glove.poll(self.clock()))
-                self._flush()
+    def _idle(self, now: float) -> None:
+        self.glove.poll(now)  # the glove runs on; nothing reaches the host
+
+    def _serve(self, master: int, now: float) -> None:
+        readable = self._select(master, now)
+        if readable is None:
+            return
+        with self._lock:
+            if self._master is None:
+                return
+            if readable:
+                self._read_host()
+            self._send(self.glove.poll(self.clock()))
+            self._flush()
 
     def _read_host(self) -> None:
         try:
@@ -475,27 +371,8 @@ class SlcanEmulator:
             return
         ts = int(self.clock() * 1000) if self.timestamps else None
         for f in frames:
-            line = frame_to_slcan(f, ts)
-            if len(self._tx) + len(line) > TX_LIMIT:
-                self.tx_dropped += 1
-                continue
-            self._tx += line
-            self.frames_to_host += 1
-
-    def _flush(self) -> None:
-        while self._tx:
-            try:
-                n = os.write(self._master, self._tx)
-            except OSError as exc:
-                if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK):
-                    return
-                if exc.errno == errno.EIO:
-                    self._tx.clear()
-                    return
-                raise
-            if n <= 0:
-                return
-            del self._tx[:n]
+            if self._queue(frame_to_slcan(f, ts)):
+                self.frames_to_host += 1
 
 
 class VirtualCanEmulator:
