@@ -37,7 +37,14 @@ from oolglove.hand import JOINT_NAMES, HandKinematics
 from oolglove.hand.names import N_JOINTS
 from oolglove.profile import CalibrationProfile
 from oolglove.solver.chains import ChainSetup, decompose, joint_angles
-from oolglove.solver.heading import HeadingFilter, HeadingParams, correct, evidence
+from oolglove.solver.frame import FrameSolver
+from oolglove.solver.heading import (
+    HeadingFilter,
+    HeadingParams,
+    correct,
+    evidence,
+    evidence_one,
+)
 from oolglove.solver.split import SplitEstimator, SplitParams
 
 N_MODULES = 6
@@ -148,6 +155,7 @@ class HandTracker:
         self.profile = profile
         self.params = params or TrackerParams()
         self.chains = ChainSetup.from_profile(profile)
+        self._abd_sign = self.chains.abd_sign.tolist()
         self.kinematics = HandKinematics.from_profile(profile)
         self._q_seg_sensor_profile = profile.q_segment_sensor()  # (6, 4), S_i -> segment
         self._gyro_bias = np.array([m.gyro_bias for m in profile.imus])
@@ -168,6 +176,7 @@ class HandTracker:
             self._split = SplitEstimator(self.chains, self.kinematics, r_sensor,
                                          self.profile.sensor_position(0), p.split)  # fmt: skip
         self._split_chains = self.chains.bone == 1  # the estimator models bone-1 mounts
+        self._frame_solver = FrameSolver(self.chains, self.kinematics)
         self._t_last: float | None = None
         self._t_start: float | None = None
         self._seq = 0
@@ -361,15 +370,41 @@ class HandTracker:
             return self._state(t, ok, sat_a | sat_g, hold=True)
         R_WS, R_Wseg = self._segments(q_WS)
         if self.params.heading_correction and self._heading.due(t):
-            ev = evidence(R_Wseg[0], R_Wseg[1:], self.chains.abd_sign)
-            self._heading_step(t, ev, ok)
-        q = self._solve(np.array([t]), R_WS[None], R_Wseg[None], a[None], ok[None, 1:],
-                        self._heading.delta[None], self._heading.psi[None])[0]  # fmt: skip
-        q = np.where(np.repeat(ok[1:], 4), q, self._q)
+            ev = evidence_one(R_Wseg[0], R_Wseg[1:], self._abd_sign)
+            self._heading.step(t, ev, ok[1:].tolist())
+        if any(self._heading.state.psi):  # mount yaw estimated: the vectorised path
+            q = self._solve(np.array([t]), R_WS[None], R_Wseg[None], a[None], ok[None, 1:],
+                            self._heading.delta[None], self._heading.psi[None])[0]  # fmt: skip
+            q = np.where(np.repeat(ok[1:], 4), q, self._q)
+            self._keypoints = self.kinematics.keypoints(q)
+        else:
+            q, self._keypoints = self._solve_one(t, R_WS, R_Wseg, a, ok)
         self._q = q
         self._q_WH = rotations.multiply(q_WS[0], self._q_sensor_seg[0])
-        self._keypoints = self.kinematics.keypoints(q)
         return self._state(t, ok, sat_a | sat_g)
+
+    def _solve_one(self, t: float, R_WS, R_Wseg, accel, ok) -> tuple[np.ndarray, np.ndarray]:
+        """`_solve` + hold + keypoints for one frame in plain floats (`solver.frame`)."""
+        fs = self._frame_solver
+        delta = self._heading.state.delta
+        Rl = R_Wseg.tolist()
+        present = ok[1:].tolist()
+        R_rel, sa, beta, abd = fs.chain_poses(Rl[0], Rl[1:], delta)
+        share = None
+        if self._split is not None:
+            f_W = []
+            for m, (R, f) in enumerate(zip(R_WS.tolist(), accel.tolist(), strict=True)):
+                fx = R[0][0] * f[0] + R[0][1] * f[1] + R[0][2] * f[2]
+                fy = R[1][0] * f[0] + R[1][1] * f[1] + R[1][2] * f[2]
+                fz = R[2][0] * f[0] + R[2][1] * f[1] + R[2][2] * f[2]
+                if m:  # chain modules: their heading correction, Rz(-delta)
+                    c, s = math.cos(delta[m - 1]), math.sin(delta[m - 1])
+                    fx, fy = c * fx + s * fy, c * fy - s * fx
+                f_W.append([fx, fy, fz])
+            valid = [v and b for v, b in zip(present, self._split_chains.tolist(), strict=True)]
+            share = self._split.run_one(t, Rl[0], R_rel, sa, beta, f_W, valid)
+        q = fs.joint_angles(abd, beta, share, self._q.tolist(), present)
+        return np.array(q), fs.keypoints(q)
 
     def _heading_step(self, t: float, ev, ok: np.ndarray) -> None:
         """One heading-filter step from evidence (nine (5,) arrays); missing modules give none."""

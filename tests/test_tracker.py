@@ -11,6 +11,7 @@ from oolglove.fusion import OrientationParams
 from oolglove.hand import JOINT_NAMES, HandKinematics
 from oolglove.sim.calibrated import CalibrationResidual, calibrated_profile
 from oolglove.sim.simulator import simulate
+from oolglove.solver.heading import HeadingParams
 from oolglove.tracker import TrackerInputError, TrackerParams, TrackerStatus
 
 TIPS = [4, 8, 12, 16, 20]
@@ -72,11 +73,20 @@ def test_tilted_still_hand_is_still_flat_in_hand_frame():
     assert np.degrees(rotations.angle_between(state.hand_orientation, q_WH)) < 0.1
 
 
-def test_process_equals_update(grasp_session):
+@pytest.mark.parametrize(
+    "params",
+    [
+        TrackerParams(),  # update() takes the plain-float per-frame path
+        TrackerParams(estimate_split=False),
+        TrackerParams(heading=HeadingParams(mount_sigma=0.07)),  # update() stays vectorised
+    ],
+    ids=["default", "fixed-split", "mount-yaw"],
+)
+def test_process_equals_update(grasp_session, params):
     r, profile = grasp_session
     n = 1500
-    batch = HandTracker(profile).process_states(r.t[:n], r.accel[:n], r.gyro[:n])
-    tracker = HandTracker(profile)
+    batch = HandTracker(profile, params).process_states(r.t[:n], r.accel[:n], r.gyro[:n])
+    tracker = HandTracker(profile, params)
     states = [tracker.update(r.t[k], r.accel[k], r.gyro[k]) for k in range(n)]
     np.testing.assert_allclose(batch["keypoints"], [s.keypoints for s in states], atol=1e-9)
     np.testing.assert_allclose(batch["joint_angles"], [s.joint_angles for s in states],

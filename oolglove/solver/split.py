@@ -155,7 +155,9 @@ class SplitEstimator:
         m0 = self.setup.mcp_share
         n = t.shape[0]
         if n == 1:
-            return self._run_one(t, R_WH, R_rel, sa, beta, f_W, valid)
+            return np.array([self.run_one(float(t[0]), R_WH[0].tolist(), R_rel[0].tolist(),
+                                          sa[0].tolist(), beta[0].tolist(), f_W[0].tolist(),
+                                          valid[0].tolist())])  # fmt: skip
         th = m0 * beta
         cs, sn = np.cos(sa), np.sin(sa)
         cth, sth = np.cos(th), np.sin(th)
@@ -186,13 +188,14 @@ class SplitEstimator:
         self._set_ring(rows)
         return self._shares(C[hi] - C[lo])
 
-    def _run_one(self, t, R_WH, R_rel, sa, beta, f_W, valid) -> np.ndarray:
-        """`run` for one frame in plain float arithmetic: the same formulas as the vectorised
-        path (`_rows_from`, `_shares`) without numpy's per-call overhead, for update()."""
+    def run_one(self, t: float, R_WH: list, R_rel: list, sa: list, beta: list, f_W: list,
+                valid: list) -> list[float]:  # fmt: skip
+        """`run` for one frame in plain float arithmetic (nested lists in, five shares out):
+        the same formulas as the vectorised path (`_rows_from`, `_shares`) without numpy's
+        per-call overhead, for update()."""
         m0, base, l0, rs, p0 = self._consts
-        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = R_WH[0].tolist()
-        Rr, sal, bl = R_rel[0].tolist(), sa[0].tolist(), beta[0].tolist()
-        fw, vl = f_W[0].tolist(), valid[0].tolist()
+        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = R_WH
+        Rr, sal, bl, fw, vl = R_rel, sa, beta, f_W, valid
         X: list[float] = []
         DX: list[float] = []
         DA: list[float] = []
@@ -214,13 +217,13 @@ class SplitEstimator:
                    a20 * qx + a21 * qy + a22 * qz)  # fmt: skip
             gc = fw[c + 1]
             DA += (gc[0] - g0[0], gc[1] - g0[1], gc[2] - g0[2])
-        new = [float(t[0]), *X, *DX, *DA, *(1.0 if v else 0.0 for v in vl)]
+        new = [t, *X, *DX, *DA, *(1.0 if v else 0.0 for v in vl)]
         if not all(map(math.isfinite, new)):  # missing modules hold NaN; rows are masked
             new = [v if math.isfinite(v) else 0.0 for v in new]
         prev = [] if self._frames is None else self._frames.tolist()
         self._frames = np.array([*prev[-1:], new])
         if len(prev) < 2:
-            return self._shares(np.broadcast_to(self._sum, (1, 45)))
+            return self._shares_one(self._sum.tolist())
         f0, f1, f2 = prev[-2], prev[-1], new
         h1, h2 = f1[0] - f0[0], f2[0] - f1[0]
         w = 2.0 / (h1 + h2)
@@ -240,4 +243,23 @@ class SplitEstimator:
                 jj += J * J
             row[c], row[5 + c], row[40 + c] = jr, jj, ok
         self._push_row(np.array(row))
-        return self._shares(self._sum[None])
+        return self._shares_one(self._sum.tolist())
+
+    def _shares_one(self, S: list[float]) -> list[float]:
+        """`_shares` for one frame's window sums (45 floats)."""
+        p = self.params
+        m0 = self._consts[0]
+        ridge = p.ridge * p.window
+        out = []
+        for c in range(5):
+            cnt = S[40 + c]
+            if cnt < 2:
+                out.append(min(max(m0[c], p.share_min), p.share_max))
+                continue
+            cc = max(cnt, 1.0)
+            j0, j1, j2 = S[10 + 3 * c : 13 + 3 * c]
+            r0, r1, r2 = S[25 + 3 * c : 28 + 3 * c]
+            num = S[c] - (j0 * r0 + j1 * r1 + j2 * r2) / cc
+            den = S[5 + c] - (j0 * j0 + j1 * j1 + j2 * j2) / cc + ridge
+            out.append(min(max(m0[c] + num / den, p.share_min), p.share_max))
+        return out
