@@ -13,26 +13,9 @@ import firmware_protocol as fp
 from firmware_protocol import can as fcan
 from firmware_protocol.can import CanDecoder, CanFrame, Function, encode
 from firmware_protocol.spec import load_spec
+from tests.strategies import any_message, message_strategy
 
-
-def _strategy_for(cls):
-    spec = load_spec()
-    mspec = next(m for m in spec.messages if m.id == cls.MSG_TYPE)
-    kwargs = {}
-    for f in mspec.fields:
-        lo, hi = f.limits
-        scalar = (
-            st.sampled_from(sorted(spec.enums[f.enum].values.values()))
-            if f.enum
-            else st.integers(lo, hi)
-        )
-        kwargs[f.name] = st.tuples(*[scalar] * f.count) if f.count > 1 else scalar
-    kwargs["seq"] = st.integers(0, 0xFFFF)
-    return st.builds(cls, **kwargs)
-
-
-any_message = st.one_of(*[_strategy_for(c) for c in fp.MESSAGE_CLASSES])
-samples = _strategy_for(fp.ImuSample)
+samples = message_strategy(fp.ImuSample)
 
 
 def _sample(seq: int, side: int = 1, base: int = 0) -> fp.ImuSample:

@@ -25,6 +25,7 @@ from hypothesis import strategies as st
 import firmware_protocol as fp
 from firmware_protocol import cgen, vectors
 from firmware_protocol.spec import ProtocolSpec, load_spec
+from tests.strategies import any_message_strategy
 
 GCC = shutil.which("gcc")
 pytestmark = pytest.mark.skipif(GCC is None, reason="gcc not found: the C header is not tested")
@@ -250,22 +251,7 @@ def encode_line(msg: fp.Message) -> str:
     return " ".join(map(str, [msg.MSG_TYPE, msg.seq, *py_flat(msg)]))
 
 
-def _strategy_for(cls):
-    spec = load_spec()
-    kwargs = {}
-    for f in spec.message(cls.NAME).fields:
-        lo, hi = f.limits
-        scalar = (
-            st.sampled_from(sorted(spec.enums[f.enum].values.values()))
-            if f.enum
-            else st.one_of(st.integers(lo, hi), st.sampled_from([lo, hi, 0]))
-        )
-        kwargs[f.name] = st.tuples(*[scalar] * f.count) if f.count > 1 else scalar
-    kwargs["seq"] = st.one_of(st.integers(0, 0xFFFF), st.sampled_from([0, 0xFFFF]))
-    return st.builds(cls, **kwargs)
-
-
-any_message = st.one_of(*[_strategy_for(c) for c in fp.MESSAGE_CLASSES])
+any_message = any_message_strategy(edges=True)
 C_SETTINGS = settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )

@@ -11,26 +11,7 @@ from hypothesis import strategies as st
 import firmware_protocol as fp
 from firmware_protocol import _messages, pygen
 from firmware_protocol.spec import load_spec
-
-
-def _strategy_for(cls):
-    """A hypothesis strategy producing valid instances of a generated message class."""
-    spec = load_spec()
-    mspec = next(m for m in spec.messages if m.id == cls.MSG_TYPE)
-    kwargs = {}
-    for f in mspec.fields:
-        lo, hi = f.limits
-        scalar = (
-            st.sampled_from(sorted(spec.enums[f.enum].values.values()))
-            if f.enum
-            else st.integers(lo, hi)
-        )
-        kwargs[f.name] = st.tuples(*[scalar] * f.count) if f.count > 1 else scalar
-    kwargs["seq"] = st.integers(0, 0xFFFF)
-    return st.builds(cls, **kwargs)
-
-
-any_message = st.one_of(*[_strategy_for(c) for c in fp.MESSAGE_CLASSES])
+from tests.strategies import any_message
 
 
 def test_generated_module_is_up_to_date():
