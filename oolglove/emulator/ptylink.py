@@ -2,9 +2,10 @@
 
 `PtyLink` holds the master of a raw pseudo-terminal (``device_path``), keeps an optional
 stable symlink (``link_path``) pointing at the current slave, as udev names a /dev/ttyACM0,
-and runs a background thread. ``unplug()`` (or ``FaultConfig.unplug_after_s``) closes the
-pty and removes the symlink, so the host's reads fail; ``replug()`` (automatic after
-``replug_after_s``) opens a new pty. The device keeps running while unplugged.
+and is served by a background thread (`DeviceThread`). ``unplug()`` (or
+``FaultConfig.unplug_after_s``) closes the pty and removes the symlink, so the host's reads
+fail; ``replug()`` (automatic after ``replug_after_s``) opens a new pty. The device keeps
+running while unplugged.
 
 A front end subclasses it and provides what the link carries: `_serve` (one pass of the
 loop while plugged), `_idle` (one pass while unplugged) and, when it keeps per-connection
@@ -22,13 +23,13 @@ import threading
 import time
 import tty
 from collections.abc import Callable
-from typing import Self
 
 from oolglove.emulator.core import DeviceCore
 from oolglove.emulator.faults import FaultConfig
+from oolglove.emulator.threaded import DeviceThread
 
 
-class PtyLink:
+class PtyLink(DeviceThread):
     """A `DeviceCore` behind a pseudo-terminal, served by a background thread.
 
     link_path: optional symlink kept pointing at the current pty slave.
@@ -52,11 +53,9 @@ class PtyLink:
         tick_s: float,
         clock: Callable[[], float],
     ) -> None:
-        self.core = core
+        super().__init__(core, tick_s, clock)
         self.faults = faults
         self.link_path = link_path
-        self.tick_s = tick_s
-        self.clock = clock
         self.device_path: str | None = None
         self.bytes_sent = 0
         self.tx_dropped = 0
@@ -65,8 +64,6 @@ class PtyLink:
         self._slave: int | None = None
         self._tx = bytearray()
         self._lock = threading.RLock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
         self._replug_at: float | None = None
         self._unplug_at: float | None = None
         self._started_at = 0.0
@@ -86,29 +83,16 @@ class PtyLink:
     def plugged(self) -> bool:
         return self._master is not None
 
-    def start(self) -> Self:
+    def _open(self) -> None:
         self._started_at = self.clock()
         if self.faults.unplug_after_s is not None:
             self._unplug_at = self._started_at + self.faults.unplug_after_s
         self._plug()
         with self._lock:
             self.core.poll(self._started_at)  # power up now, so the clock starts here
-        self._thread = threading.Thread(target=self._run, name=self.thread_name, daemon=True)
-        self._thread.start()
-        return self
 
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+    def _close(self) -> None:
         self._unplug_now()
-
-    def __enter__(self) -> Self:
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
 
     def unplug(self, replug_after_s: float | None = None) -> None:
         """Close the port now; re-open it after ``replug_after_s`` (None: only on replug())."""
@@ -197,9 +181,10 @@ class PtyLink:
     def _select(self, master: int, now: float) -> list | None:
         """Wait (at most until the core is next due) for ``master`` to be readable, or
         writable while bytes are queued; the readable list, or None if it closed meanwhile."""
-        wait = max(0.0, min(self.tick_s, self.core.next_due(now) - now))
         try:
-            readable, _, _ = select.select([master], [master] if self._tx else [], [], wait)
+            readable, _, _ = select.select(
+                [master], [master] if self._tx else [], [], self._wait_s(now)
+            )
         except (OSError, ValueError):
             return None  # closed under us by unplug()
         return readable

@@ -32,7 +32,6 @@ from __future__ import annotations
 import errno
 import os
 import sys
-import threading
 import time
 from collections.abc import Callable
 
@@ -51,6 +50,7 @@ from firmware_protocol.can import (
 from oolglove.emulator.core import DeviceCore
 from oolglove.emulator.faults import FaultConfig, FrameFaults
 from oolglove.emulator.ptylink import PtyLink
+from oolglove.emulator.threaded import DeviceThread
 
 TX_LIMIT = 1 << 16  # bytes queued for the pty before new frames are dropped
 OK = b"\r"
@@ -375,12 +375,14 @@ class SlcanEmulator(PtyLink):
                 self.frames_to_host += 1
 
 
-class VirtualCanEmulator:
+class VirtualCanEmulator(DeviceThread):
     """The glove on a python-can ``virtual`` bus channel, in this process (for tests).
 
     The host reaches it with ``can://virtual/CHANNEL?node=N`` (see `url`); ``bitrate`` and
     ``data_bitrate`` (bit/s) size the modelled bus share (see `CanGlove`).
     """
+
+    thread_name = "oolglove-vcan"
 
     def __init__(
         self,
@@ -395,14 +397,10 @@ class VirtualCanEmulator:
         tick_s: float = 0.002,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        self.core = core or DeviceCore()
+        super().__init__(core or DeviceCore(), tick_s, clock)
         self.glove = CanGlove(self.core, node, fd, faults, bitrate, data_bitrate)
         self.channel = channel
-        self.tick_s = tick_s
-        self.clock = clock
         self.bus = None
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
 
     @property
     def node(self) -> int:
@@ -412,29 +410,16 @@ class VirtualCanEmulator:
     def url(self) -> str:
         return f"can://virtual/{self.channel}?node={self.node}" + ("&fd=1" if self.glove.fd else "")
 
-    def start(self) -> VirtualCanEmulator:
+    def _open(self) -> None:
         import can
 
         self.bus = can.Bus(interface="virtual", channel=self.channel, receive_own_messages=False)
         self.core.poll(self.clock())
-        self._thread = threading.Thread(target=self._run, name="oolglove-vcan", daemon=True)
-        self._thread.start()
-        return self
 
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+    def _close(self) -> None:
         if self.bus is not None:
             self.bus.shutdown()
             self.bus = None
-
-    def __enter__(self) -> VirtualCanEmulator:
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
 
     def _run(self) -> None:
         import can
@@ -442,9 +427,8 @@ class VirtualCanEmulator:
         bus = self.bus
         while not self._stop.is_set():
             now = self.clock()
-            wait = max(0.0, min(self.tick_s, self.core.next_due(now) - now))
             frames: list[CanFrame] = []
-            msg = bus.recv(wait)
+            msg = bus.recv(self._wait_s(now))
             while msg is not None:
                 frames += self.glove.on_frame(msg, self.clock())
                 msg = bus.recv(0)
