@@ -422,7 +422,7 @@ class VirtualCanEmulator(DeviceThread):
             self.bus = None
 
     def _run(self) -> None:
-        import can
+        from oolglove.transport.can import to_can_message
 
         bus = self.bus
         while not self._stop.is_set():
@@ -434,15 +434,7 @@ class VirtualCanEmulator(DeviceThread):
                 msg = bus.recv(0)
             frames += self.glove.poll(self.clock())
             for f in frames:
-                bus.send(
-                    can.Message(
-                        arbitration_id=f.arbitration_id,
-                        data=f.data,
-                        is_extended_id=False,
-                        is_fd=f.is_fd,
-                        bitrate_switch=f.is_fd,
-                    )
-                )
+                bus.send(to_can_message(f))
 
 
 def run_slcan_emulator(

@@ -31,7 +31,7 @@ import can
 import can.interfaces.slcan
 
 from firmware_protocol import Message
-from firmware_protocol.can import DEFAULT_NODES, MAX_NODE, CanDecoder, encode
+from firmware_protocol.can import DEFAULT_NODES, MAX_NODE, CanDecoder, CanFrame, encode
 from firmware_protocol.errors import EncodeError
 from oolglove.transport.base import BadUrl, LinkLost, Transport
 from oolglove.transport.registry import Options, TransportUrl, register_scheme
@@ -40,6 +40,17 @@ DEFAULT_NODE = DEFAULT_NODES[1]  # right glove
 MAX_DRAIN = 512  # frames read in one _read_messages call at most ...
 MAX_DRAIN_S = 0.02  # ... or for this long, so messages reach the caller promptly
 SIDES = {"left": DEFAULT_NODES[0], "right": DEFAULT_NODES[1]}
+
+
+def to_can_message(frame: CanFrame) -> can.Message:
+    """The python-can message for a glove's frame (standard id; FD with bit rate switch)."""
+    return can.Message(
+        arbitration_id=frame.arbitration_id,
+        data=frame.data,
+        is_extended_id=False,
+        is_fd=frame.is_fd,
+        bitrate_switch=frame.is_fd,
+    )
 
 
 class CanTransport(Transport):
@@ -134,16 +145,7 @@ class CanTransport(Transport):
             raise ValueError(str(exc)) from None
         try:
             for f in frames:
-                bus.send(
-                    can.Message(
-                        arbitration_id=f.arbitration_id,
-                        data=f.data,
-                        is_extended_id=False,
-                        is_fd=f.is_fd,
-                        bitrate_switch=f.is_fd,
-                    ),
-                    timeout=0.5,
-                )
+                bus.send(to_can_message(f), timeout=0.5)
         except (can.CanError, OSError, ValueError) as exc:
             raise LinkLost(f"{self._describe()}: send failed: {exc}") from None
         self.frames_out += len(frames)
@@ -334,4 +336,4 @@ def _slcan_from_url(url: TransportUrl, **options) -> SlcanTransport:
 register_scheme("can", _can_from_url)
 register_scheme("slcan", _slcan_from_url)
 
-__all__ = ["DEFAULT_NODE", "CanTransport", "SlcanTransport"]
+__all__ = ["DEFAULT_NODE", "CanTransport", "SlcanTransport", "to_can_message"]
