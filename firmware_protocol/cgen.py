@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import sys
 import textwrap
+from collections.abc import Callable
 from pathlib import Path
 
 from firmware_protocol.spec import FieldSpec, MessageSpec, ProtocolSpec, load_spec
@@ -467,57 +468,56 @@ def _enum_check(expr: str, values: list[int]) -> str:
     return "(" + " || ".join(f"{expr} == {v}u" for v in sorted(values)) + ")"
 
 
+def _gen_field_copy(
+    m: MessageSpec,
+    doc: str,
+    name: str,
+    params: list[str],
+    no_fields: list[str],
+    statement: Callable[[FieldSpec, str, str], str],
+) -> list[str]:
+    """A pack or unpack function of ``m``: one ``statement(field, offset, value)`` per field
+    (per element of an array; ``offset`` a C byte offset into the payload, ``value`` the
+    struct member); ``no_fields``: the body of a message without fields."""
+    out = ["", doc, *_signature("void", name, params), "{"]
+    if not m.fields:
+        out += no_fields
+    elif any(f.count > 1 for f in m.fields):
+        out.append("    size_t i;")
+    for f, off in m.offsets():
+        if f.count > 1:
+            out += [
+                f"    for (i = 0; i < {f.count}u; i++) {{",
+                "        " + statement(f, f"{off} + {_SIZES[f.type]}u * i", f"msg->{f.name}[i]"),
+                "    }",
+            ]
+        else:
+            out.append("    " + statement(f, f"{off}", f"msg->{f.name}"))
+    out.append("}")
+    return out
+
+
 def _gen_codecs(spec: ProtocolSpec) -> list[str]:
     out = ["", "/* ------------------------------------------------------------------ codecs */"]
     for m in spec.messages:
         T = _struct_name(m)
         N = m.name.upper()
-        # pack
-        out += [
-            "",
+        out += _gen_field_copy(
+            m,
             f"/** Write the {m.payload_size}-byte payload of {m.name} into payload. */",
-            *_signature("void", f"oolglove_{m.name}_pack", [f"const {T} *msg", "uint8_t *payload"]),
-            "{",
-        ]
-        if not m.fields:
-            out += ["    (void)msg;", "    (void)payload;"]
-        elif any(f.count > 1 for f in m.fields):
-            out.append("    size_t i;")
-        for f, off in m.offsets():
-            put = _ACCESSORS[f.type][0]
-            if f.count > 1:
-                out += [
-                    f"    for (i = 0; i < {f.count}u; i++) {{",
-                    f"        {put}(payload + {off} + {_SIZES[f.type]}u * i, msg->{f.name}[i]);",
-                    "    }",
-                ]
-            else:
-                out.append(f"    {put}(payload + {off}, msg->{f.name});")
-        out.append("}")
-        # unpack
-        out += [
-            "",
+            f"oolglove_{m.name}_pack",
+            [f"const {T} *msg", "uint8_t *payload"],
+            ["    (void)msg;", "    (void)payload;"],
+            lambda f, at, value: f"{_ACCESSORS[f.type][0]}(payload + {at}, {value});",
+        )
+        out += _gen_field_copy(
+            m,
             f"/** Read {m.name} from its {m.payload_size}-byte payload. */",
-            *_signature(
-                "void", f"oolglove_{m.name}_unpack", ["const uint8_t *payload", f"{T} *msg"]
-            ),
-            "{",
-        ]
-        if not m.fields:
-            out += ["    (void)payload;", "    msg->unused_ = 0;"]
-        elif any(f.count > 1 for f in m.fields):
-            out.append("    size_t i;")
-        for f, off in m.offsets():
-            get = _ACCESSORS[f.type][1]
-            if f.count > 1:
-                out += [
-                    f"    for (i = 0; i < {f.count}u; i++) {{",
-                    f"        msg->{f.name}[i] = {get}(payload + {off} + {_SIZES[f.type]}u * i);",
-                    "    }",
-                ]
-            else:
-                out.append(f"    msg->{f.name} = {get}(payload + {off});")
-        out.append("}")
+            f"oolglove_{m.name}_unpack",
+            ["const uint8_t *payload", f"{T} *msg"],
+            ["    (void)payload;", "    msg->unused_ = 0;"],
+            lambda f, at, value: f"{value} = {_ACCESSORS[f.type][1]}(payload + {at});",
+        )
         # validity
         out += [
             "",
