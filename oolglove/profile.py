@@ -19,6 +19,9 @@ Sensor model these fields describe: ``gyro_meas = gyro_true + gyro_bias`` and
 
 Optional fields (absent means the documented default):
 
+* ``imus[i].accel_matrix``, ``imus[i].gyro_matrix``: full 3x3 sensitivity matrices
+  (``meas = M @ true + bias``; scale on the diagonal, cross-axis terms off it). Default:
+  ``diag(accel_scale)`` and the identity.
 * ``imus[i].position``: the sensor's position on its segment, metres in the segment frame.
   Default: mid-bone and 7 mm dorsal, ``[L/2, 0, 0.007]`` for a bone of length L; for the
   ``hand`` segment ``[0.5 * middle_mcp_x, 0, 0.015]`` (back of the hand on the metacarpals).
@@ -203,6 +206,10 @@ class ImuMount:
     segment frame. ``gyro_bias`` rad/s, ``accel_bias`` m/s^2, ``accel_scale`` unitless (all
     per S axis; model in the module docstring). ``position``: the sensor's position on its
     segment, metres in the segment frame, ``None`` for the documented default.
+    ``accel_matrix``, ``gyro_matrix``: optional full 3x3 sensitivity matrices (scale on the
+    diagonal, cross-axis terms off it; rows = output axis), ``None`` for the default: a
+    diagonal of ``accel_scale`` for the accelerometer, the identity for the gyroscope. When
+    ``accel_matrix`` is given it supersedes ``accel_scale``.
     """
 
     index: int
@@ -212,6 +219,8 @@ class ImuMount:
     accel_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)
     accel_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     position: tuple[float, float, float] | None = None
+    accel_matrix: tuple[tuple[float, float, float], ...] | None = None
+    gyro_matrix: tuple[tuple[float, float, float], ...] | None = None
 
     def __post_init__(self) -> None:
         p = f"imus[{self.index}]"
@@ -242,6 +251,10 @@ class ImuMount:
         object.__setattr__(self, "accel_scale", sc)
         if self.position is not None:
             object.__setattr__(self, "position", _vec(self.position, 3, f"{p}.position"))
+        for name in ("accel_matrix", "gyro_matrix"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, _matrix3(value, f"{p}.{name}"))
 
     def to_dict(self) -> dict:
         d = {
@@ -254,7 +267,17 @@ class ImuMount:
         }
         if self.position is not None:
             d["position"] = list(self.position)
+        for name in ("accel_matrix", "gyro_matrix"):
+            if getattr(self, name) is not None:
+                d[name] = [list(row) for row in getattr(self, name)]
         return d
+
+    def sensitivity(self) -> tuple[np.ndarray, np.ndarray]:
+        """(accel, gyro) 3x3 sensitivity matrices: ``meas = M @ true + bias``."""
+        ma = np.diag(self.accel_scale) if self.accel_matrix is None else np.array(
+            self.accel_matrix)  # fmt: skip
+        mg = np.eye(3) if self.gyro_matrix is None else np.array(self.gyro_matrix)
+        return ma, mg
 
     @classmethod
     def from_dict(cls, d: Any, k: int) -> ImuMount:
@@ -270,6 +293,8 @@ class ImuMount:
             "accel_bias",
             "accel_scale",
             "position",
+            "accel_matrix",
+            "gyro_matrix",
         }
         unknown = set(d) - known
         if unknown:
@@ -563,6 +588,24 @@ def migrate(d: dict) -> dict:
 
 # ------------------------------------------------------------------------------------------
 # helpers
+
+
+def _matrix3(x: Any, name: str) -> tuple[tuple[float, float, float], ...]:
+    """A well-conditioned 3x3 sensitivity matrix (rows of floats) or ProfileError."""
+    try:
+        rows = [_vec(row, 3, f"{name}[{i}]") for i, row in enumerate(x)]
+    except TypeError:
+        raise ProfileError(f"{name}: expected 3 rows of 3 numbers") from None
+    if len(rows) != 3:
+        raise ProfileError(f"{name}: expected 3 rows of 3 numbers, got {len(rows)} rows")
+    m = np.array(rows)
+    if not (np.all(np.abs(np.diag(m) - 1.0) < 0.5) and np.all(np.abs(m - np.diag(np.diag(m)))
+                                                            < 0.2)):  # fmt: skip
+        raise ProfileError(
+            f"{name}: not a sensor sensitivity matrix (diagonal within 0.5..1.5, cross-axis "
+            f"terms below 0.2 expected)"
+        )
+    return tuple(tuple(r) for r in rows)
 
 
 def _side(side: Any) -> str:

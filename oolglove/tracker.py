@@ -161,6 +161,11 @@ class HandTracker:
         self._gyro_bias = np.array([m.gyro_bias for m in profile.imus])
         self._accel_bias = np.array([m.accel_bias for m in profile.imus])
         self._accel_scale = np.array([m.accel_scale for m in profile.imus])
+        # full sensitivity matrices when the profile has them: true = M^-1 (meas - bias)
+        self._inv_sensitivity = None
+        if any(m.accel_matrix is not None or m.gyro_matrix is not None for m in profile.imus):
+            ma, mg = zip(*(m.sensitivity() for m in profile.imus), strict=True)
+            self._inv_sensitivity = (np.linalg.inv(np.array(ma)), np.linalg.inv(np.array(mg)))
         self.reset()
 
     def reset(self) -> None:
@@ -224,9 +229,17 @@ class HandTracker:
             sat_a, sat_g = s[..., 0].astype(bool), s[..., 1].astype(bool)
         a = np.where(ok[..., None], a, 0.0)
         g = np.where(ok[..., None], g, 0.0)
-        g = g - self._gyro_bias
-        a = (a - self._accel_bias) / self._accel_scale
+        a, g = self._calibrate(a, g)
         return tt, a, g, ok, sat_a, sat_g
+
+    def _calibrate(self, a: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Profile sensor calibration of accel, gyro (..., 6, 3): biases, then scales or the
+        inverse sensitivity matrices."""
+        if self._inv_sensitivity is None:
+            return (a - self._accel_bias) / self._accel_scale, g - self._gyro_bias
+        inv_a, inv_g = self._inv_sensitivity
+        return (np.einsum("mij,...mj->...mi", inv_a, a - self._accel_bias),
+                np.einsum("mij,...mj->...mi", inv_g, g - self._gyro_bias))  # fmt: skip
 
     def _check_frame(self, t, accel, gyro, present, saturated):
         """`_check` for one frame, with less overhead (update() runs at the stream rate)."""
@@ -258,8 +271,8 @@ class HandTracker:
                     f"got {sat.shape}"
                 )
             sat_a, sat_g = sat[:, 0].astype(bool), sat[:, 1].astype(bool)
-        a = (a - self._accel_bias) / self._accel_scale
-        return t, a, g - self._gyro_bias, ok, sat_a, sat_g
+        a, g = self._calibrate(a, g)
+        return t, a, g, ok, sat_a, sat_g
 
     # ------------------------------------------------------------------ start rule
     def _set_mounts(self, q_seg_sensor: np.ndarray) -> None:

@@ -242,3 +242,35 @@ def test_round_trip_property(scale, dy, rv, bias, side):
     imus = [ImuMount(m.index, m.segment, q, bias, bias, (1.01, 0.99, 1.0)) for m in base.imus]
     p = CalibrationProfile(side, geom, imus, coupling=Coupling(thumb_ip_mcp_ratio=0.7))
     assert CalibrationProfile.from_dict(json.loads(p.to_json())) == p
+
+
+def test_sensitivity_matrices_round_trip_and_validation(tmp_path):
+    from dataclasses import replace
+
+    import numpy as np
+    import pytest
+
+    from oolglove.profile import CalibrationProfile, ProfileError
+
+    p = CalibrationProfile.default("right")
+    m = ((1.01, 0.004, -0.002), (0.003, 0.99, 0.001), (0.0, -0.005, 1.0))
+    imus = list(p.imus)
+    imus[2] = replace(imus[2], accel_matrix=m, gyro_matrix=m)
+    p2 = replace(p, imus=tuple(imus))
+    path = tmp_path / "m.json"
+    p2.save(path)
+    back = CalibrationProfile.load(path)
+    assert back.imus[2].accel_matrix == m and back.imus[2].gyro_matrix == m
+    ma, mg = back.imus[2].sensitivity()
+    np.testing.assert_allclose(mg, m)
+    np.testing.assert_allclose(ma, m)
+    ma0, mg0 = back.imus[0].sensitivity()  # defaults: diag(accel_scale), identity
+    np.testing.assert_allclose(ma0, np.eye(3))
+    np.testing.assert_allclose(mg0, np.eye(3))
+    d = p2.to_dict()
+    d["imus"][2]["accel_matrix"] = [[1, 0, 0], [0, 1, 0]]
+    with pytest.raises(ProfileError, match=r"imus\[2\]\.accel_matrix"):
+        CalibrationProfile.from_dict(d)
+    d["imus"][2]["accel_matrix"] = [[1, 0.5, 0], [0, 1, 0], [0, 0, 1]]
+    with pytest.raises(ProfileError, match="sensitivity matrix"):
+        CalibrationProfile.from_dict(d)

@@ -250,3 +250,21 @@ def test_recovers_truth_in_each_scenario(preset, realism):
     mean_tol, tip_tol = TOLERANCE_MM[realism]
     assert rms.mean() < mean_tol, rms
     assert rms[TIPS].mean() < tip_tol, rms
+
+
+def test_profile_sensitivity_matrices_are_applied():
+    from dataclasses import replace
+
+    profile = CalibrationProfile.default("right")
+    M = np.array([[1.0, 0.0, 0.02], [0.0, 1.0, 0.01], [0.0, 0.0, 1.0]])  # cross-axis terms
+    t, a, g = _static_frames(300)
+    a_meas = np.einsum("ij,nmj->nmi", M, a)
+    a_meas[:, 0] = a[:, 0]  # the hand module is ideal
+    imus = [m if m.index == 0 else replace(m, accel_matrix=tuple(map(tuple, M)))
+            for m in profile.imus]  # fmt: skip
+    calibrated = replace(profile, imus=tuple(imus))
+    q_cal = HandTracker(calibrated).process_states(t, a_meas, g)["joint_angles"][-1]
+    q_raw = HandTracker(profile, TrackerParams(flat_start=False)).process_states(
+        t, a_meas, g)["joint_angles"][-1]  # fmt: skip
+    assert np.abs(q_cal).max() < 1e-6  # flat, as the hand really is
+    assert np.abs(q_raw).max() > np.radians(0.5)  # uncorrected cross-axis tilts the fingers

@@ -26,6 +26,8 @@ class CalibrationResidual:
     accel_bias: m/s^2. Default 0.01 (about 1 mg).
     gyro_bias: rad/s. Default 3.5e-4 (0.02 deg/s, a 10 s still capture).
     accel_scale: fraction. Default 0.001.
+    cross_axis: sensitivity-matrix terms (accel and gyro; the gyro's diagonal too), fraction.
+        Default 0.0005 (a multi-pose calibration); only where the true profile has matrices.
     bone_length: fraction of each bone length. Default 0.02.
     position: MCP / thumb CMC positions, m. Default 0.001.
     mount_deg: rotation of each module's q_segment_sensor, deg per axis. Default 1.0.
@@ -34,6 +36,7 @@ class CalibrationResidual:
     accel_bias: float = 0.01
     gyro_bias: float = 3.5e-4
     accel_scale: float = 0.001
+    cross_axis: float = 0.0005
     bone_length: float = 0.02
     position: float = 0.001
     mount_deg: float = 1.0
@@ -85,6 +88,15 @@ def calibrated_profile(
                 accel_scale=tuple(
                     np.asarray(m.accel_scale) * (1 + rng.normal(0, res.accel_scale, 3))
                 ),
+                accel_matrix=_perturbed(m.accel_matrix, res.cross_axis, rng),
+                gyro_matrix=_perturbed(m.gyro_matrix, res.cross_axis, rng),
             )
         )
     return replace(true_profile, geometry=geometry, imus=tuple(imus))
+
+
+def _perturbed(matrix, sd: float, rng: np.random.Generator):
+    """A 3x3 sensitivity matrix plus N(0, sd) on every term (None stays None)."""
+    if matrix is None:
+        return None
+    return tuple(map(tuple, np.asarray(matrix) + rng.normal(0.0, sd, (3, 3))))

@@ -170,7 +170,9 @@ class Simulator:
         self.errors = ImuErrorModel(self.imu, self.rate_hz, np.random.default_rng([self.seed, 4]))
         imus = tuple(replace(m, gyro_bias=tuple(self.errors.gyro_bias0[i]),
                              accel_bias=tuple(self.errors.accel_bias0[i]),
-                             accel_scale=tuple(np.diag(self.errors.accel_matrix[i])))
+                             accel_scale=tuple(np.diag(self.errors.accel_matrix[i])),
+                             accel_matrix=tuple(map(tuple, self.errors.accel_matrix[i])),
+                             gyro_matrix=tuple(map(tuple, self.errors.gyro_matrix[i])))
                      for i, m in enumerate(self.true_hand.profile.imus))  # fmt: skip
         #: The hand and sensors actually simulated.
         self.true_profile = replace(self.true_hand.profile, imus=imus)

@@ -54,7 +54,9 @@ class HeadingParams:
         Chosen by a sweep over 0.05..0.5 on simulated sessions (tools/bench_tracker.py):
         smaller values follow those model errors, larger ones correct drift too slowly.
     abd_prior: abduction the prior pulls toward, rad. Default 0.
-    abd_sigma: width of the finger abduction prior, rad. Default 1.0 rad.
+    abd_sigma: width of the finger abduction prior, rad. Default 3.0 rad: a weak pull that
+        only bounds the error over long level stretches (a tighter prior biases sustained
+        spreads; swept over 1..3 on simulated sessions).
     thumb_abd_sigma: width of the thumb's abduction prior, rad. Default 3.0 rad.
     initial_sigma: uncertainty of delta + psi at the start (flat-pose alignment), rad.
         Default 0.03.
@@ -68,7 +70,7 @@ class HeadingParams:
     mount_drift_sigma: float = 2e-4
     twist_sigma: float = 0.3
     abd_prior: float = 0.0
-    abd_sigma: float = 1.0
+    abd_sigma: float = 3.0
     thumb_abd_sigma: float = 3.0
     initial_sigma: float = 0.03
     min_slope: float = 0.05
