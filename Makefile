@@ -32,6 +32,8 @@ lint: $(STAMP_DEV)
 
 bench: $(STAMP_DEV)
 	$(BIN)/python tools/bench_protocol.py
+	$(BIN)/python tools/bench_orientation.py
+	$(BIN)/python tools/bench_tracker.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info
