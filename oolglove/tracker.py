@@ -371,7 +371,7 @@ class HandTracker:
         if self._t_start is None:
             if not ok[0]:
                 self._t_last = t
-                return self._state(t, ok, sat_a | sat_g, hold=True)
+                return self._state(t, ok, sat_a | sat_g)
             self._seed(a, ok)
             self._t_start = t
         self._t_last = t
@@ -380,7 +380,7 @@ class HandTracker:
             if ok[i]:
                 q_WS[i] = f.update_unchecked(t, g[i], a[i], bool(sat_a[i]), bool(sat_g[i]))
         if not ok[0]:
-            return self._state(t, ok, sat_a | sat_g, hold=True)
+            return self._state(t, ok, sat_a | sat_g)
         R_WS, R_Wseg = self._segments(q_WS)
         if self.params.heading_correction and self._heading.due(t):
             ev = evidence_one(R_Wseg[0], R_Wseg[1:], self._abd_sign)
@@ -423,7 +423,7 @@ class HandTracker:
         """One heading-filter step from evidence (nine (5,) arrays); missing modules give none."""
         self._heading.step(t, [np.asarray(e, float).tolist() for e in ev], ok[1:].tolist())
 
-    def _state(self, t: float, ok, sat, hold: bool = False) -> HandState:
+    def _state(self, t: float, ok, sat) -> HandState:
         self._seq += 1
         status = (
             self._status(t, ok, sat) if self._t_start is not None else TrackerStatus.HAND_MISSING
