@@ -255,7 +255,7 @@ class HandTracker:
             )
         a = _as_frame("accel", accel, (N_MODULES, 3))
         g = _as_frame("gyro", gyro, (N_MODULES, 3))
-        ok = np.isfinite(a + g).all(-1)
+        ok = np.isfinite(a).all(-1) & np.isfinite(g).all(-1)
         if present is not None:
             ok &= _as_frame("present", present, (N_MODULES,)).astype(bool)
         if not ok.all():

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from oolglove import CalibrationProfile, HandState, HandTracker, rotations
 from oolglove.fusion import OrientationParams
@@ -268,3 +270,34 @@ def test_profile_sensitivity_matrices_are_applied():
         t, a_meas, g)["joint_angles"][-1]  # fmt: skip
     assert np.abs(q_cal).max() < 1e-6  # flat, as the hand really is
     assert np.abs(q_raw).max() > np.radians(0.5)  # uncorrected cross-axis tilts the fingers
+
+
+_float = st.one_of(
+    st.floats(-200.0, 200.0),
+    st.sampled_from([float("nan"), float("inf"), -float("inf"), 0.0, 1e6, -1e6]),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    frames=st.lists(
+        st.tuples(
+            st.floats(0.001, 0.05),  # dt, s
+            st.lists(_float, min_size=18, max_size=18),
+            st.lists(_float, min_size=18, max_size=18),
+        ),
+        min_size=1,
+        max_size=25,
+    )
+)
+def test_random_frames_never_crash_or_give_garbage(frames):
+    """Any finite-or-not readings: every frame gives a finite HandState (modules with
+    non-finite values count as missing; huge values saturate), never an exception."""
+    tracker = HandTracker(CalibrationProfile.default("right"))
+    t = 0.0
+    for dt, accel, gyro in frames:
+        t += dt
+        state = tracker.update(t, np.reshape(accel, (6, 3)), np.reshape(gyro, (6, 3)))
+        assert np.isfinite(state.keypoints).all()
+        assert np.isfinite(state.joint_angles).all()
+        assert np.isfinite(state.hand_orientation).all()
