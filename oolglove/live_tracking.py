@@ -18,8 +18,6 @@ import numpy as np
 from firmware_protocol import DEFAULT_RANGES, ImuSample, ModuleStatus, SensorRanges
 from oolglove.tracker import HandState, HandTracker
 
-_STATUS = np.array([1 << k for k in range(8)], dtype=np.uint8)
-
 
 def sample_flags(status: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
     """(present (6,) bool, saturated (6, 2) bool accel/gyro) from the per-module status bytes."""

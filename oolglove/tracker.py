@@ -190,29 +190,28 @@ class HandTracker:
         self._keypoints = self.kinematics.keypoints(self._q)
 
     # ------------------------------------------------------------------ input handling
-    def _check(self, t, accel, gyro, present, saturated, n: int | None):
-        lead = () if n is None else (n,)
-        a = _as_frame("accel", accel, (*lead, N_MODULES, 3))
-        g = _as_frame("gyro", gyro, (*lead, N_MODULES, 3))
+    def _check(self, t, accel, gyro, present, saturated):
+        """Validate and calibrate a batch: t (N,), accel and gyro (N, 6, 3), optional present
+        (N, 6) and saturated (N, 6, 2). Raises TrackerInputError."""
+        if np.ndim(t) != 1:
+            raise TrackerInputError(f"t: expected shape (N,), got {np.shape(t)}")
         try:
-            tt = np.asarray(t, dtype=float) if n is not None else float(t)
+            tt = np.asarray(t, dtype=float)
         except (TypeError, ValueError):
             raise TrackerInputError(f"t: not a number: {t!r}") from None
-        if n is not None and np.shape(tt) != (n,):
-            raise TrackerInputError(f"t: expected shape ({n},), got {np.shape(tt)}")
-        times = np.atleast_1d(tt)
-        if not np.all(np.isfinite(times)):
+        n = tt.shape[0]
+        lead = (n,)
+        a = _as_frame("accel", accel, (*lead, N_MODULES, 3))
+        g = _as_frame("gyro", gyro, (*lead, N_MODULES, 3))
+        if not np.all(np.isfinite(tt)):
             raise TrackerInputError("t: timestamps must be finite")
-        prev = (
-            np.concatenate([[self._t_last], times[:-1]])
-            if self._t_last is not None
-            else (np.concatenate([[-np.inf], times[:-1]]))
-        )
-        bad = ~(times > prev)
+        first = -np.inf if self._t_last is None else self._t_last
+        prev = np.concatenate([[first], tt[:-1]])
+        bad = ~(tt > prev)
         if np.any(bad):
             i = int(np.flatnonzero(bad)[0])
             raise TrackerInputError(
-                f"t: timestamps must increase strictly; t[{i}]={times[i]!r} follows {prev[i]!r}"
+                f"t: timestamps must increase strictly; t[{i}]={tt[i]!r} follows {prev[i]!r}"
             )
         ok = np.isfinite(a).all(-1) & np.isfinite(g).all(-1)  # (..., 6)
         if present is not None:
@@ -242,7 +241,8 @@ class HandTracker:
                 np.einsum("mij,...mj->...mi", inv_g, g - self._gyro_bias))  # fmt: skip
 
     def _check_frame(self, t, accel, gyro, present, saturated):
-        """`_check` for one frame, with less overhead (update() runs at the stream rate)."""
+        """`_check` for one frame (update() runs at the stream rate, so this avoids the batch
+        path's array bookkeeping)."""
         try:
             t = float(t)
         except (TypeError, ValueError):
@@ -451,10 +451,8 @@ class HandTracker:
         """Like `process`, returning a dict of arrays: t (N,), keypoints (N, 21, 3) m,
         joint_angles (N, 20) rad, hand_orientation (N, 4), status (N,) int,
         modules_present (N, 6), heading_offsets (N, 5) rad."""
-        n = int(np.shape(np.asarray(t))[0]) if np.ndim(t) == 1 else -1
-        if n < 0:
-            raise TrackerInputError(f"t: expected shape (N,), got {np.shape(t)}")
-        tt, a, g, ok, sat_a, sat_g = self._check(t, accel, gyro, present, saturated, n)
+        tt, a, g, ok, sat_a, sat_g = self._check(t, accel, gyro, present, saturated)
+        n = tt.shape[0]
         out_q = np.empty((n, N_JOINTS))
         out_qwh = np.empty((n, 4))
         out_delta = np.empty((n, 5))

@@ -57,7 +57,6 @@ def calibrated_profile(
     res = residual or CalibrationResidual()
     rng = np.random.default_rng([seed, 77])
     g = true_profile.geometry
-    middle_y = g.mcp_positions["middle"][1]
 
     def moved(p, keep_yz=False):
         d = rng.normal(0.0, res.position, 3)
@@ -66,8 +65,7 @@ def calibrated_profile(
         return tuple(np.asarray(p) + d)
 
     geometry = HandGeometry(
-        {f: moved(p, keep_yz=f == "middle" and abs(middle_y) < 1e-12)
-         for f, p in g.mcp_positions.items()},
+        {f: moved(p, keep_yz=f == "middle") for f, p in g.mcp_positions.items()},
         moved(g.thumb_cmc),
         {c: tuple(np.asarray(v) * (1.0 + rng.normal(0.0, res.bone_length, 3)))
          for c, v in g.bone_lengths.items()},

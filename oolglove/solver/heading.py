@@ -79,15 +79,14 @@ class HeadingParams:
 
 @dataclass
 class HeadingState:
-    """Per chain: delta and psi (rad), their covariance (p_dd, p_dp, p_pp in rad^2), the
-    last update time (s), gated-out measurements, and whether the constraint was used."""
+    """Per chain: delta and psi (rad), their covariance (p_dd, p_dp, p_pp in rad^2); the
+    last update time (s) and the count of gated-out constraint measurements."""
 
     delta: list[float] = field(default_factory=lambda: [0.0] * 5)
     psi: list[float] = field(default_factory=lambda: [0.0] * 5)
     cov: list[list[float]] = field(default_factory=lambda: [[0.0, 0.0, 0.0] for _ in range(5)])
     t_last: float | None = None
     rejected: int = 0
-    observable: list[bool] = field(default_factory=lambda: [False] * 5)
 
 
 def _constraint_coeffs(w: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -218,7 +217,6 @@ class HeadingFilter:
             pdd, pdp, ppp = st.cov[c]
             pdd += q_d
             ppp += q_p
-            observable = False
             if usable[c]:
                 # 1. zero-twist constraint, exact value and Jacobian at (d, m)
                 cd, sd, cm, sm = math.cos(d), math.sin(d), math.cos(m), math.sin(m)
@@ -230,7 +228,6 @@ class HeadingFilter:
                 if j_d * j_d + j_p * j_p > p.min_slope * p.min_slope:
                     d, m, pdd, pdp, ppp, ok = _update(d, m, pdd, pdp, ppp, -h, j_d, j_p,
                                                       r_twist, gate2)  # fmt: skip
-                    observable = ok
                     st.rejected += not ok
                 # 2. abduction prior, linearised at zero correction
                 sigma = p.thumb_abd_sigma if c == 0 else p.abd_sigma
@@ -242,7 +239,6 @@ class HeadingFilter:
             st.delta[c] = _wrap(d)
             st.psi[c] = _wrap(m)
             st.cov[c] = [pdd, pdp, ppp]
-            st.observable[c] = observable
 
     @property
     def delta(self) -> np.ndarray:
