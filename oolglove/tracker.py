@@ -38,7 +38,7 @@ from oolglove.hand.names import N_MODULES
 from oolglove.profile import CalibrationProfile
 from oolglove.solver.chains import ChainSetup
 from oolglove.solver.heading import HeadingParams
-from oolglove.solver.solve import HandSolver, SolverSetup, hold
+from oolglove.solver.solve import HandSolver, SolverSetup
 from oolglove.solver.split import SplitParams
 
 
@@ -256,8 +256,8 @@ class HandTracker:
     # ------------------------------------------------------------------ start rule
     def _set_mounts(self, q_seg_sensor: np.ndarray) -> None:
         self._q_seg_sensor = q_seg_sensor
-        self._q_sensor_seg = rotations.conjugate(q_seg_sensor)
-        self._R_sensor_seg = rotations.to_matrix(self._q_sensor_seg)  # (6, 3, 3)
+        self._q_sensor_seg = np.ascontiguousarray(rotations.conjugate(q_seg_sensor))
+        self._R_sensor_seg = np.ascontiguousarray(rotations.to_matrix(self._q_sensor_seg))
 
     def _start(self, tt: np.ndarray, a: np.ndarray, ok: np.ndarray) -> int:
         """Apply the start rule if this batch holds the start; the index of the first frame
@@ -357,33 +357,24 @@ class HandTracker:
 
     # ------------------------------------------------------------------ the shared solve
     def _solve(self, tt, q_WS, a, ok, sat, start: int) -> dict:
-        """Everything after the orientation filters, for n frames: segments, the solve
-        (`HandSolver.step`), hand orientation, status and keypoints; updates the state."""
+        """Everything after the orientation filters, for n frames: the solve
+        (`HandSolver.step`: segments, joint angles, hand orientation, keypoints), then status;
+        updates the state."""
         n = tt.shape[0]
         if n:
             self._t_last = float(tt[-1])
         solved = np.zeros(n, bool)
         solved[start:] = ok[start:, 0]
-        R_WS = rotations.to_matrix(q_WS)
-        R_Wseg = R_WS @ self._R_sensor_seg
-        q, delta = self._solver.step(tt, R_WS, R_Wseg, a, ok, solved)
-        q_WH = hold(rotations.multiply(q_WS[:, 0], self._q_sensor_seg[0]), solved[:, None],
-                    self._q_WH)  # fmt: skip
-        status = self._status(tt, ok, sat, start)
-        kp = self.kinematics.keypoints(q)
+        out = self._solver.step(tt, q_WS, a, ok, solved, self._q_sensor_seg,
+                                self._R_sensor_seg)  # fmt: skip
+        out["t"] = tt
+        out["status"] = self._status(tt, ok, sat, start)
+        out["modules_present"] = ok
         self._seq += n
         if n:
-            self._q_WH = q_WH[-1].copy()
-            self._keypoints = kp[-1]
-        return {
-            "t": tt,
-            "keypoints": kp,
-            "joint_angles": q,
-            "hand_orientation": q_WH,
-            "status": status,
-            "modules_present": ok,
-            "heading_offsets": delta,
-        }
+            self._q_WH = out["hand_orientation"][-1]
+            self._keypoints = out["keypoints"][-1]
+        return out
 
     def _status(self, t: np.ndarray, ok, sat, start: int) -> np.ndarray:
         """Status bits (n,) of n frames whose first solved frame is ``start``."""

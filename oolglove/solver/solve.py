@@ -1,17 +1,23 @@
-"""The hand solve: segment orientations in, joint angles out, for any number of frames.
+"""The hand solve: module orientations in, joint angles and keypoints out, for any number of frames.
 
-One code path for `HandTracker.update` (one frame) and `HandTracker.process` (N frames): every
-step is vectorised over frames, and the stateful parts carry over between calls, so N frames
-at once and N single frames give the same result:
+One code path for `HandTracker.update` (one frame) and `HandTracker.process` (N frames): the
+compiled kernels of `oolglove.solver.kernel` loop over the frames one after the other, and
+their state (heading filter, split window, last joint angles and hand orientation) carries
+over between calls in one flat array, so N frames at once and N single frames give the same
+result. Per frame:
 
 1. relative heading of each chain module to the hand module (`solver.heading`), stepped at
-   the filter's own update times, with its evidence computed for those frames at once;
+   the filter's own update times;
 2. chain bones in H, corrected, decomposed into abduction and flexion sum (`solver.chains`);
 3. the unseen joints from the coupling (the learned prior or the fixed split), corrected by
-   the lever-arm split estimator (`solver.split`);
-4. missing chains hold their last joint angles; frames without the hand module hold all.
+   the lever-arm split estimator (`solver.split`, compiled; or `solver.split_filter`);
+4. missing chains hold their last joint angles; frames without the hand module hold all;
+5. forward kinematics to the 21 keypoints in H (`hand.kinematics`).
 
-Units: rotations are matrices, t in s, specific forces m/s^2, angles rad.
+The numpy modules named above hold the reference mathematics (tests compare the kernels with
+them); this module packs their constants for the kernels.
+
+Units: quaternions wxyz, rotations as matrices, t in s, specific forces m/s^2, angles rad.
 """
 
 from __future__ import annotations
@@ -20,10 +26,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from oolglove.hand.limits import JOINT_LOWER, JOINT_UPPER
 from oolglove.hand.names import N_JOINTS
-from oolglove.solver.chains import ChainSetup, angles_from, decompose, flexion_sum
-from oolglove.solver.heading import HeadingFilter, HeadingParams, correct, evidence
-from oolglove.solver.split import SplitEstimator, SplitParams
+from oolglove.solver import kernel as K  # noqa: N812 (the kernels' layout constants)
+from oolglove.solver.chains import ChainSetup
+from oolglove.solver.heading import HeadingParams
+from oolglove.solver.split import SplitParams
 from oolglove.solver.split_filter import SplitFilter
 
 
@@ -45,93 +53,140 @@ class SolverSetup:
     split: SplitParams | None
 
 
-def hold(values: np.ndarray, valid: np.ndarray, initial: np.ndarray) -> np.ndarray:
-    """Forward-fill ``values`` (n, ...) where ``valid`` (n, k) is False, per column, starting
-    from ``initial`` (the value held before the first row)."""
-    if np.all(valid):
-        return values
-    n = values.shape[0]
-    valid = np.broadcast_to(valid, values.shape[:2])
-    idx = np.where(valid, np.arange(n)[:, None], -1)
-    np.maximum.accumulate(idx, axis=0, out=idx)
-    padded = np.concatenate([np.broadcast_to(initial, values.shape[1:])[None], values])
-    cols = np.arange(values.shape[1])
-    return padded[idx + 1, cols] if values.ndim == 2 else padded[idx[:, 0] + 1]
+@dataclass(frozen=True)
+class _Packed:
+    """The kernels' constants (layouts in `oolglove.solver.kernel`)."""
+
+    C: np.ndarray  # (5, N_CH) chain constants
+    G: np.ndarray  # (4, 5, 3) geometry, m
+    P: np.ndarray  # (N_P,) parameters
+    knots: np.ndarray  # (K,) coupling knots, rad
+    coef: np.ndarray  # (10, K - 1, 4) coupling cubic coefficients
+
+
+def _pack(setup: SolverSetup) -> _Packed:
+    c, kin = setup.chains, setup.kinematics
+    lo, hi = JOINT_LOWER.reshape(5, 4), JOINT_UPPER.reshape(5, 4)
+    C = np.empty((5, K.N_CH))
+    C[:, K.CH_ABD_SIGN] = c.abd_sign
+    C[:, K.CH_CUMULATIVE] = c.cumulative
+    C[:, K.CH_BETA_CENTRE] = c.beta_centre
+    C[:, K.CH_U_LO], C[:, K.CH_U_HI] = c.u_lo, c.u_hi
+    C[:, K.CH_SPLIT] = c.bone == 1  # the split estimators model bone-1 mounts
+    C[:, K.CH_LO0], C[:, K.CH_HI0] = lo[:, 0], hi[:, 0]
+    C[:, K.CH_LO2], C[:, K.CH_HI2] = lo[:, 2], hi[:, 2]
+    G = np.empty((4, 5, 3))
+    G[K.G_R] = setup.r_sensor
+    G[K.G_BASE_P0] = kin.base - setup.p_hand_sensor
+    G[K.G_BASE] = kin.base
+    G[K.G_LEN] = kin.lengths
+    P = np.zeros(K.N_P)
+    h = setup.heading
+    if h is not None:
+        P[K.P_HEADING] = 1.0
+        P[[K.P_PERIOD, K.P_DRIFT, K.P_MOUNT, K.P_MOUNT_DRIFT, K.P_TWIST, K.P_ABD_PRIOR,
+           K.P_ABD_SIGMA, K.P_THUMB_ABD_SIGMA, K.P_MIN_SLOPE, K.P_GATE]] = [
+            h.period_s, h.drift_sigma, h.mount_sigma, h.mount_drift_sigma, h.twist_sigma,
+            h.abd_prior, h.abd_sigma, h.thumb_abd_sigma, h.min_slope, h.gate]  # fmt: skip
+    s = setup.split
+    if s is not None and s.method == "window":
+        P[K.P_SPLIT] = 1.0
+        P[[K.P_WINDOW, K.P_RIDGE, K.P_MAX_SHARE, K.P_MAX_DT]] = [
+            s.window, s.ridge, s.max_share_change, s.max_dt]  # fmt: skip
+    curves = c.curves
+    return _Packed(C, G, P, np.ascontiguousarray(curves.knots),
+                   np.ascontiguousarray(curves.coef))  # fmt: skip
 
 
 class HandSolver:
-    """The solve's state (heading filter, split window, last joint angles) and its step."""
+    """The solve's state (one flat array, `oolglove.solver.kernel`) and its step."""
 
     def __init__(self, setup: SolverSetup) -> None:
         self.setup = setup
-        self.heading = HeadingFilter(setup.heading)
-        c = setup.chains
-        self.split = None
-        if setup.split is not None:
-            cls = SplitFilter if setup.split.method == "filter" else SplitEstimator
-            self.split = cls(c, setup.kinematics, setup.r_sensor, setup.p_hand_sensor,
-                             setup.split)  # fmt: skip
-        self._split_chains = c.bone == 1  # the estimator models bone-1 mounts
+        self._k = _pack(setup)
+        self._filter = None
+        if setup.split is not None and setup.split.method == "filter":
+            self._filter = SplitFilter(setup.chains, setup.kinematics, setup.r_sensor,
+                                       setup.p_hand_sensor, setup.split)  # fmt: skip
         self.reset()
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Load (or compile, the first time after an install) the kernels now, with zero
+        frames, so the first tracked frame does not wait for them."""
+        eye = np.tile(np.eye(3), (6, 1, 1))
+        q0 = np.tile([1.0, 0.0, 0.0, 0.0], (6, 1))
+        self.step(np.zeros(0), np.zeros((0, 6, 4)), np.zeros((0, 6, 3)),
+                  np.zeros((0, 6), bool), np.zeros(0, bool), q0, eye)  # fmt: skip
 
     def reset(self) -> None:
-        self.heading.reset()
-        if self.split is not None:
-            self.split.reset()
-        self.q = np.zeros(N_JOINTS)  #: last joint angles (20,) rad
+        S = K.initial_state()
+        h = self.setup.heading or HeadingParams()
+        # The flat-pose start aligns the sensor, so a mount yaw error psi shows up as an equal
+        # and opposite heading offset: delta + psi ~ 0 is known well, each alone is not.
+        m2 = h.mount_sigma**2
+        head = S[K.S_HEAD : K.S_HEAD + 25].reshape(5, 5)
+        head[:, 2:] = [h.initial_sigma**2 + m2, -m2, m2]
+        self.state = S
+        if self._filter is not None:
+            self._filter.reset()
 
-    def step(self, t: np.ndarray, R_WS: np.ndarray, R_Wseg: np.ndarray, accel: np.ndarray,
-             ok: np.ndarray, solved: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-        """Joint angles (n, 20) rad and heading corrections (n, 5) rad for n frames.
+    @property
+    def q(self) -> np.ndarray:
+        """(20,) the last joint angles, rad."""
+        return self.state[K.S_Q : K.S_Q + N_JOINTS].copy()
 
-        t (n,) s; R_WS, R_Wseg (n, 6, 3, 3) module and segment orientations (rows that are
-        not ``solved`` may hold NaN); accel (n, 6, 3) calibrated specific forces, m/s^2;
-        ok (n, 6) modules present; solved (n,) frames to solve (the hand module present,
-        after the start); the others hold the last joint angles.
+    @property
+    def heading_rejected(self) -> int:
+        """Constraint measurements the heading filter gated out so far."""
+        return int(self.state[K.S_REJECTED])
+
+    def step(self, t: np.ndarray, q_WS: np.ndarray, accel: np.ndarray, ok: np.ndarray,
+             solved: np.ndarray, q_sensor_seg: np.ndarray,
+             R_sensor_seg: np.ndarray) -> dict:  # fmt: skip
+        """Solve n frames.
+
+        t (n,) s; q_WS (n, 6, 4) module orientations (rows of missing modules may hold NaN);
+        accel (n, 6, 3) calibrated specific forces, m/s^2; ok (n, 6) modules present; solved
+        (n,) frames to solve (the hand module present, after the start), the others hold the
+        last joint angles; q_sensor_seg (6, 4) and R_sensor_seg (6, 3, 3) the mounts
+        (segment -> S_i), as quaternions and matrices.
+        Returns joint_angles (n, 20) rad, heading_offsets (n, 5) rad, keypoints (n, 21, 3)
+        m in H, hand_orientation (n, 4) q_WH.
         """
-        n = t.shape[0]
-        hf = self.heading
-        delta = np.empty((n, 5))
-        psi = np.empty((n, 5))
-        due = hf.due_indices(t, np.flatnonzero(solved)) if self.setup.heading else []
-        if len(due):
-            ev = evidence(R_Wseg[due, 0], R_Wseg[due, 1:], self.setup.chains.abd_sign)
-            bounds = [*due.tolist(), n]
-            delta[: bounds[0]], psi[: bounds[0]] = hf.delta, hf.psi
-            for j, k in enumerate(due.tolist()):
-                hf.step(float(t[k]), [e[j].tolist() for e in ev], ok[k, 1:].tolist())
-                delta[k : bounds[j + 1]], psi[k : bounds[j + 1]] = hf.delta, hf.psi
+        k, S = self._k, self.state
+        # the kernels are compiled for C-contiguous, writable float64 / bool arrays: anything
+        # else (a read-only view of a message buffer, a strided slice) would compile a second
+        # version in the middle of a stream
+        t = _exact(t, np.float64)
+        args = (_exact(q_WS, np.float64), _exact(accel, np.float64), _exact(ok, np.bool_),
+                _exact(solved, np.bool_))  # fmt: skip
+        R_sensor_seg, q_sensor_seg = (
+            _exact(R_sensor_seg, np.float64),
+            _exact(q_sensor_seg, np.float64),
+        )
+        if self._filter is None:
+            q, delta, kp, q_WH = K.solve(t, *args, k.C, k.G, k.P, R_sensor_seg,
+                                         q_sensor_seg[0], k.knots, k.coef, JOINT_LOWER,
+                                         JOINT_UPPER, S)  # fmt: skip
         else:
-            delta[:], psi[:] = hf.delta, hf.psi
-        if solved.all():  # (the usual case: no rows to pick out)
-            q = self._angles(t, R_WS, R_Wseg, accel, ok[:, 1:], delta, psi)
-        else:
-            q = np.zeros((n, N_JOINTS))
+            R_WH, R_rel, abd, beta, u, f1, f3, f_W, delta = K.prepare(
+                t, *args, k.C, k.G, k.P, R_sensor_seg, k.knots, k.coef, S
+            )
+            flex1 = np.full(abd.shape, np.nan)
             rows = np.flatnonzero(solved)
             if rows.size:
-                q[rows] = self._angles(t[rows], R_WS[rows], R_Wseg[rows], accel[rows],
-                                       ok[rows, 1:], delta[rows], psi[rows])  # fmt: skip
-        chain_ok = np.repeat(solved[:, None] & ok[:, 1:], 4, axis=1)  # (n, 20)
-        q = hold(q, chain_ok, self.q)
-        self.q = q[-1].copy()
-        return q, delta
+                c = self.setup.chains
+                valid = ok[rows, 1:] & (c.bone == 1)
+                flex1[rows] = self._filter.run(t[rows], R_WH[rows], R_rel[rows],
+                                               abd[rows] * c.abd_sign, beta[rows], f_W[rows],
+                                               valid, f1[rows])  # fmt: skip
+            q, kp = K.finish(solved, ok, abd, u, f1, f3, flex1, k.C, k.G, JOINT_LOWER,
+                             JOINT_UPPER, S)  # fmt: skip
+            q_WH = K.hand_orientation(args[0][:, 0], q_sensor_seg[0], solved, S)
+        return {"joint_angles": q, "heading_offsets": delta, "keypoints": kp,
+                "hand_orientation": q_WH}  # fmt: skip
 
-    def _angles(self, t, R_WS, R_Wseg, accel, valid, delta, psi) -> np.ndarray:
-        """Joint angles (n, 20) rad of n solved frames (see `step`); valid (n, 5) chains."""
-        c = self.setup.chains
-        R_HW = np.swapaxes(R_Wseg[:, 0], -1, -2)
-        R_rel = R_HW[:, None] @ correct(R_Wseg[:, 1:], delta, psi)
-        abd, beta, _ = decompose(R_rel, c.abd_sign, c.beta_centre, with_twist=False)
-        u = flexion_sum(c, beta)
-        f1, f3 = c.flex_functions(u)
-        flex1 = None
-        if self.split is not None:
-            # specific forces in W, each chain module's with its heading correction applied
-            f_W = (R_WS @ accel[..., None])[..., 0]
-            cd, sd = np.cos(delta), np.sin(delta)
-            fx, fy = f_W[:, 1:, 0].copy(), f_W[:, 1:, 1].copy()
-            f_W[:, 1:, 0] = cd * fx + sd * fy  # Rz(-delta)
-            f_W[:, 1:, 1] = cd * fy - sd * fx
-            flex1 = self.split.run(t, R_Wseg[:, 0], R_rel, abd * c.abd_sign, beta, f_W,
-                                   valid & self._split_chains, f1)  # fmt: skip
-        return angles_from(c, abd, u, f1, f3, flex1)
+
+def _exact(a, dtype) -> np.ndarray:
+    return np.require(a, dtype, ("C_CONTIGUOUS", "WRITEABLE", "ALIGNED"))
