@@ -382,3 +382,90 @@ def test_adaptive_iterations_step_again_only_when_velocity_limited(right):
     for i in range(1, 6):
         rt2.retarget(flat_hand(), "right", t=i / 120)
     assert counting2.solves == 5 * 3
+
+
+def _segment_distance_sampled(p1, q1, p2, q2, n: int = 2001) -> float:
+    """Plain numpy reference: the closest of n x n sampled point pairs, refined once."""
+    s = np.linspace(0, 1, n)[:, None]
+    a, b = p1 + s * (q1 - p1), p2 + s * (q2 - p2)
+    # closest point of segment 2 to each sample of segment 1, exactly (clamped projection)
+    d2 = q2 - p2
+    t = np.clip(((a - p2) @ d2) / max(d2 @ d2, 1e-300), 0, 1)[:, None]
+    d = np.linalg.norm(a - (p2 + t * d2), axis=1).min()
+    d1 = q1 - p1
+    t = np.clip(((b - p1) @ d1) / max(d1 @ d1, 1e-300), 0, 1)[:, None]
+    return float(min(d, np.linalg.norm(b - (p1 + t * d1), axis=1).min()))
+
+
+def test_segment_distance_against_a_numpy_reference():
+    from oolglove.retarget._kin import _segment_distance
+
+    rng = np.random.default_rng(3)
+    cases = [rng.normal(size=(4, 3)) * 0.02 for _ in range(300)]
+    base = rng.normal(size=(4, 3))
+    cases += [  # parallel, collinear, crossing, degenerate (a point), both points
+        np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float),
+        np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]], float),
+        np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0.5], [0, 1, 0.5]], float),
+        np.array([base[0], base[0], base[2], base[3]]),
+        np.array([base[0], base[0], base[2], base[2]]),
+    ]
+    for p1, q1, p2, q2 in cases:
+        got = _segment_distance(tuple(p1), tuple(q1), tuple(p2), tuple(q2))
+        ref = _segment_distance_sampled(p1, q1, p2, q2)
+        assert got <= ref + 1e-12  # never more than some pair of points' distance
+        assert got == pytest.approx(ref, abs=2e-6 * (1 + np.abs([p1, q1, p2, q2]).max()))
+
+
+def _hands():
+    yield "oolglove_hand_right", None
+    yield "oolglove_hand_left", None
+    robots = Path(__file__).resolve().parents[2] / "shared" / "robots"
+    yield "wuji_hand_right", robots
+
+
+@pytest.mark.parametrize("hand,robots", list(_hands()))
+def test_compiled_kinematics_match_pinocchio(hand, robots):
+    """The kernel's tip positions, vector-frame rotations and capsule distances are placo's /
+    Pinocchio's / coal's at random poses (every listed pair, penetrating ones included)."""
+    if robots is not None and not (robots / "wuji_hand").is_dir():
+        pytest.skip(f"{robots / 'wuji_hand'} not present")
+    rt = DexHandRetargeter(hand, robot_path=None if robots is None else [robots])
+    kin = rt._kin
+    assert kin is not None
+    frames = rt._tip_frame_names + rt._vector_from
+    names = {(a, b): k for k, (a, b) in enumerate(rt.config.collision.pairs)}
+    rng = np.random.default_rng(1)
+    penetrating = 0
+    for _ in range(60):
+        rt.reset(dict(zip(rt.joint_names, rng.uniform(rt.lower, rt.upper), strict=True)))
+        kin.compute(rt.robot.state.q)
+        for k, f in enumerate(frames):
+            T = rt.robot.get_T_world_frame(f)
+            np.testing.assert_allclose(kin.pos[k], T[:3, 3], atol=1e-12)
+            np.testing.assert_allclose(kin.rot[k], T[:3, :3], atol=1e-12)
+        coal = rt.collisions(margin_m=np.inf)
+        assert len(coal) == len(names)
+        for a, b, d in coal:
+            assert kin.dist[names[(a, b)]] == pytest.approx(d, abs=1e-9)
+        penetrating += sum(d < 0 for _, _, d in coal)
+    assert penetrating > 0  # random poses do cross fingers: the sign is checked too
+
+
+def test_pair_filter_gives_the_same_solve(right):
+    """Handing placo only the capsule pairs within its trigger distance (plus a slack) gives
+    the angles of the full pair list, frame by frame, and does drop pairs."""
+    kp = recorded(300, start=200)
+    cfg = dataclasses.replace(right.config, filter=FilterConfig(kind="none"))
+    filtered, full = DexHandRetargeter(cfg), DexHandRetargeter(cfg)
+    full._pair_cut = np.inf  # every pair in every step's QP, as placo alone would have it
+    n_on = []
+    for i, frame in enumerate(kp):
+        a = filtered.retarget(frame, "right", t=i / 120)
+        b = full.retarget(frame, "right", t=i / 120)
+        np.testing.assert_allclose(a.positions, b.positions, atol=1e-7)
+        n_on.append(int(filtered._pair_on.sum()))
+        assert len(filtered.robot.collision_model.collisionPairs) == n_on[-1]
+    assert full._pair_on.all()
+    assert max(n_on) < len(cfg.collision.pairs) and np.mean(n_on) < 0.5 * len(cfg.collision.pairs)
+    assert filtered.collisions() == [] and filtered._pair_on.sum() == n_on[-1]

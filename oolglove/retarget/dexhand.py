@@ -58,6 +58,7 @@ from pathlib import Path
 import numpy as np
 
 from oolglove.hand.names import JOINT_NAMES, N_JOINTS
+from oolglove.retarget._kin import HandKinematics
 from oolglove.retarget.config import ConfigError, RetargetConfig, load_config
 from oolglove.retarget.filters import LowPassFilter, NoFilter, OneEuroFilter
 from oolglove.retarget.human import (
@@ -78,6 +79,10 @@ PINCH_TIP_SHARE = 0.02
 #: adaptive iterations: a step in which a joint moved this share of its velocity limit (or
 #: more) counts as velocity limited, and the frame's next step runs
 VELOCITY_LIMITED_SHARE = 0.9
+#: a capsule pair enters placo's collision model for a QP step when it is closer than the
+#: constraint's trigger distance plus this (m; placo itself constrains only the pairs under the
+#: trigger, so the QP is the same: the slack only covers rounding between coal and our kernel)
+PAIR_SLACK_M = 1e-4
 
 
 class RetargetInputError(ValueError):
@@ -341,6 +346,7 @@ class DexHandRetargeter:
         self._weights: dict[str, float] = {}
         self._capsule_index = self._add_capsules()
         self._build_solver()
+        self._build_kinematics()
         self.stats = RetargetStats()
         self.reset()
 
@@ -384,6 +390,35 @@ class DexHandRetargeter:
             for a, b in cfg.collision.pairs:
                 gm.addCollisionPair(pin.CollisionPair(index[a], index[b]))
         return index
+
+    def _build_kinematics(self) -> None:
+        """The compiled kinematics (`oolglove.retarget._kin`) of the fingertips, the vector
+        tasks' first frames and the capsule pairs; with it, each QP step hands placo only the
+        pairs near enough to matter. None (placo is asked instead) for a joint type it does
+        not handle."""
+        import pinocchio as pin
+
+        cfg, index = self.config, self._capsule_index
+        pairs = [(index[a], index[b]) for a, b in cfg.collision.pairs]
+        self._pair_objs = [pin.CollisionPair(a, b) for a, b in pairs]
+        # which of the config's pairs are in the collision model now
+        self._pair_on = np.full(len(pairs), cfg.collision.enabled)
+        self._pair_cut = cfg.collision.trigger_m + PAIR_SLACK_M
+        self._kin = HandKinematics.from_robot(
+            self.robot, self._tip_frame_names + self._vector_from, list(index.values()), pairs
+        )
+        self._filter_pairs = self._kin is not None and cfg.collision.enabled
+
+    def _set_pairs(self, on: np.ndarray) -> None:
+        """Puts exactly the config's pairs where ``on`` is True into the collision model (only
+        the changes are made)."""
+        gm = self.robot.collision_model
+        for k in np.flatnonzero(on != self._pair_on).tolist():
+            if on[k]:
+                gm.addCollisionPair(self._pair_objs[k])
+            else:
+                gm.removeCollisionPair(self._pair_objs[k])
+        self._pair_on = on.copy()
 
     def _build_chains(self) -> None:
         """Per-finger scaling: each [[mapping.chain]]'s robot points at zero angles (base
@@ -692,16 +727,17 @@ class DexHandRetargeter:
     def collisions(self, margin_m: float = 0.0) -> list[tuple[str, str, float]]:
         """Capsule pairs of [collision].pairs closer than ``margin_m`` (m) at the current state:
         (link a, link b, signed distance m; negative: penetrating). Computed even when the
-        constraint is disabled."""
-        import pinocchio as pin
-
+        constraint is disabled (Pinocchio / coal on every listed pair, whichever pairs the
+        last QP step was given)."""
         gm = self.robot.collision_model
-        if not len(gm.collisionPairs):
-            index = self._capsule_index
-            for a, b in self.config.collision.pairs:
-                gm.addCollisionPair(pin.CollisionPair(index[a], index[b]))
+        saved = self._pair_on
+        self._set_pairs(np.ones_like(saved))
+        try:
+            distances = self.robot.distances()
+        finally:
+            self._set_pairs(saved)
         out = []
-        for d in self.robot.distances():
+        for d in distances:
             if d.min_distance < margin_m:
                 a = gm.geometryObjects[d.objA].name.removeprefix("capsule:")
                 b = gm.geometryObjects[d.objB].name.removeprefix("capsule:")
@@ -807,16 +843,17 @@ class DexHandRetargeter:
             self._pinch_scale_of = median
         return self._pinch_scale_cache
 
-    def _set_human_posture(self, human: np.ndarray, shape_scale: np.ndarray) -> None:
+    def _set_human_posture(self, human: np.ndarray, shape_scale: np.ndarray,
+                           q: np.ndarray) -> None:  # fmt: skip
         """The posture targets: the human's angles mapped by name, clipped into the limits;
         a pinching finger's joints blend toward where they are (its pull fades with its
-        shape tasks)."""
+        shape tasks); ``q``: the current angles."""
         q_h = self._map_scale * human[self._map_human] + self._map_offset
         # np.minimum / np.maximum: np.clip's overhead is several times theirs on 20 values
         q_h = np.minimum(np.maximum(q_h, self._map_lower), self._map_upper)
         share = shape_scale[self._map_owner]
         if (share < 1).any():
-            q_h = share * q_h + (1 - share) * self._get_q()[self._map_robot]
+            q_h = share * q_h + (1 - share) * q[self._map_robot]
         self._posture.set_joints(dict(zip(self._map_names, q_h.tolist(), strict=True)))
 
     def _solve(self, kp: np.ndarray, human: np.ndarray | None, base: np.ndarray
@@ -824,10 +861,20 @@ class DexHandRetargeter:
         cfg = self.config
         T = self._T_world_base
         world = base if self._base_is_world else base @ T[:3, :3].T + T[:3, 3]
+        kin = self._kin
+        if kin is not None:  # the current pose's frames and capsule distances, compiled
+            qf = self.robot.state.q
+            kin.compute(qf)
+            q0 = qf[self._offsets]
+        else:
+            q0 = self._get_q()
         if self._vector_tasks:
             # a relative task's target is b's position in a's frame (a's current rotation)
-            get = self.robot.get_T_world_frame
-            R_a = np.array([get(f)[:3, :3] for f in self._vector_from])
+            if kin is not None:
+                R_a = kin.rot[len(self._tip_frame_names) :]
+            else:
+                get = self.robot.get_T_world_frame
+                R_a = np.array([get(f)[:3, :3] for f in self._vector_from])
             va, vb = self._vector_kp[:, 0], self._vector_kp[:, 1]
             rel = np.einsum("kji,kj->ki", R_a, world[vb] - world[va])
             for task, r in zip(self._vector_tasks, rel, strict=True):
@@ -890,7 +937,7 @@ class DexHandRetargeter:
             for task, w in zip(self._vector_tasks, vec_w.tolist(), strict=True):
                 self._configure(task, w)
         if self._human_posture:
-            self._set_human_posture(human, shape_scale)
+            self._set_human_posture(human, shape_scale, q0)
 
         t0 = time.perf_counter()
         status, message = SolveStatus.OK, ""
@@ -907,17 +954,26 @@ class DexHandRetargeter:
         # little: what error is left comes from collisions, pinches or reach)
         adaptive = cfg.solver.adaptive_iterations and not first and cfg.solver.velocity_limits
         try:
-            q_step = self._get_q() if adaptive else None
+            q = q_step = q0
             for k in range(iterations):
+                if self._filter_pairs:
+                    # only the pairs placo's trigger distance can select enter this step's QP
+                    on = kin.dist < self._pair_cut
+                    if (on != self._pair_on).any():
+                        self._set_pairs(on)
                 self.solver.solve(True)
                 self.robot.update_kinematics()
+                if kin is not None:
+                    qf = self.robot.state.q
+                    kin.compute(qf)
+                    q = qf[self._offsets]
+                else:
+                    q = self._get_q()
                 if adaptive and k + 1 < iterations:
-                    q_now = self._get_q()
                     bound = VELOCITY_LIMITED_SHARE * self.solver.dt * self._vmax
-                    if not (np.abs(q_now - q_step) >= bound).any():
+                    if not (np.abs(q - q_step) >= bound).any():
                         break
-                    q_step = q_now
-            q = self._get_q()
+                    q_step = q
             if not np.isfinite(q).all():
                 raise FloatingPointError("the solve produced non-finite joint angles")
         except (RuntimeError, FloatingPointError, ValueError) as e:
@@ -930,10 +986,15 @@ class DexHandRetargeter:
         clipped = np.minimum(np.maximum(q, self.lower), self.upper)
         if status is SolveStatus.FAILED or not (clipped == q).all():
             self._set_q(clipped)
+            if kin is not None:
+                kin.compute(self.robot.state.q)
         q = clipped
         if status is SolveStatus.OK:
             self._last_good = q.copy()
-        tips = self._frames_world(self._tip_frame_names)
+        if kin is not None:
+            tips = kin.pos[: len(self._tip_frame_names)]
+        else:
+            tips = self._frames_world(self._tip_frame_names)
         self._tip_err = np.sqrt(((tips - world[self._tip_keypoints]) ** 2).sum(axis=1))
         err = float(self._tip_err.max())
         if status is SolveStatus.OK and err > cfg.solver.max_error_m:
