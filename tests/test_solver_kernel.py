@@ -70,7 +70,7 @@ def reference_solve(setup, t, q_WS, accel, ok, solved, q_sensor_seg):
     q = np.zeros((n, 20))
     q[rows] = angles_from(c, abd, u, f1, f3, flex1)
     q = _hold(q, np.repeat(solved[:, None] & ok[:, 1:], 4, axis=1), np.zeros(20))
-    return q, delta, kin.keypoints(q)
+    return q, delta, kin.fk(q).keypoints  # (the numpy one: keypoints() is the kernel's)
 
 
 def _session(preset, seed):

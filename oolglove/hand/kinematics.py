@@ -1,5 +1,6 @@
-"""Vectorised numpy forward kinematics of the hand (the fast path; equals the Pinocchio
-model in :mod:`oolglove.hand.model` to rounding).
+"""Forward kinematics of the hand, vectorised numpy (rotations, origins, sites) and one compiled
+kernel for the keypoints (`frame_keypoints`, also the tracker's solve step); both equal the
+Pinocchio model in :mod:`oolglove.hand.model` to rounding.
 
 All arrays broadcast over leading axes: joint angles ``q`` (..., 20) radians in
 :data:`~oolglove.hand.names.JOINT_NAMES` order; outputs in the hand frame H, metres.
@@ -7,10 +8,12 @@ All arrays broadcast over leading axes: joint angles ``q`` (..., 20) radians in
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from oolglove._jit import njit
 from oolglove.hand.names import CHAINS, N_JOINTS, SEGMENT_NAMES, abduction_sign
 from oolglove.profile import CalibrationProfile, HandGeometry
 
@@ -51,6 +54,9 @@ class HandKinematics:
         self.lengths = np.array([geometry.bone_lengths[c] for c in CHAINS])
         #: (5,) abduction axis sign per chain.
         self.abd_sign = np.array([abduction_sign(c, side) for c in CHAINS])
+        self._abd_sign_f = self.abd_sign.astype(float)  # (the keypoint kernel's argument)
+        self.base = np.ascontiguousarray(self.base, float)
+        self.lengths = np.ascontiguousarray(self.lengths, float)
 
     @classmethod
     def from_profile(cls, profile: CalibrationProfile) -> HandKinematics:
@@ -103,19 +109,13 @@ class HandKinematics:
 
     def keypoints(self, q: np.ndarray) -> np.ndarray:
         """(..., 21, 3) keypoints, m in H (equal to ``fk(q).keypoints``, without building the
-        rotation matrices: the tracker calls this every frame)."""
-        alpha, beta = self._angles(q)
-        cb = np.cos(beta)
-        x = np.empty((*beta.shape, 3))  # bone x axes in H: Rz(alpha) Ry(beta) e_x
-        x[..., 0] = np.cos(alpha)[..., None] * cb
-        x[..., 1] = np.sin(alpha)[..., None] * cb
-        x[..., 2] = -np.sin(beta)
-        lead = beta.shape[:-2]
-        kp = np.zeros((*lead, 21, 3))
-        pts = kp[..., 1:, :].reshape((*lead, 5, 4, 3))
-        pts[...] = self.base[:, None, :]
-        pts[..., 1:, :] += np.cumsum(self.lengths[..., None] * x, axis=-2)
-        return kp
+        rotation matrices; the compiled `frame_keypoints`, which the tracker's solve runs)."""
+        q = np.asarray(q, float)
+        if q.shape[-1] != N_JOINTS:
+            raise ValueError(f"joint angles: expected shape (..., {N_JOINTS}), got {q.shape}")
+        flat = np.require(q.reshape(-1, N_JOINTS), np.float64, ("C", "W", "A"))
+        kp = _keypoints(flat, self._abd_sign_f, self.base, self.lengths)
+        return kp.reshape((*q.shape[:-1], 21, 3))
 
     def segment_rotations(self, q: np.ndarray) -> np.ndarray:
         """(..., 16, 3, 3) R_H_segment in SEGMENT_NAMES order."""
@@ -172,3 +172,35 @@ class HandKinematics:
             "...ij,...j->...i", R, np.asarray(positions, float)
         )
         return R, p
+
+
+@njit
+def frame_keypoints(q, abd_sign, base, lengths, out):
+    """Keypoints of one frame into out (21, 3), m in H: q (20,) rad (JOINT_NAMES order);
+    abd_sign (5,); base (5, 3) chain bases, m; lengths (5, 3) bone lengths, m. Bone j of
+    chain c points along Rz(s_c abd_c) Ry(cumulative flexion of joints 1..j+1) e_x; out[0] is
+    the wrist (the origin)."""
+    out[0, 0] = out[0, 1] = out[0, 2] = 0.0
+    for c in range(5):
+        sa = abd_sign[c] * q[4 * c + 1]
+        ca, sn = math.cos(sa), math.sin(sa)
+        x, y, z = base[c, 0], base[c, 1], base[c, 2]
+        i = 1 + 4 * c
+        out[i, 0], out[i, 1], out[i, 2] = x, y, z
+        b = 0.0
+        for j in range(3):
+            b += q[4 * c + (0, 2, 3)[j]]  # per chain: flex0, abd, flex1, flex2
+            cb = math.cos(b)
+            ln = lengths[c, j]
+            x += ln * (ca * cb)
+            y += ln * (sn * cb)
+            z -= ln * math.sin(b)
+            out[i + 1 + j, 0], out[i + 1 + j, 1], out[i + 1 + j, 2] = x, y, z
+
+
+@njit
+def _keypoints(q, abd_sign, base, lengths):
+    kp = np.empty((q.shape[0], 21, 3))
+    for k in range(q.shape[0]):
+        frame_keypoints(q[k], abd_sign, base, lengths, kp[k])
+    return kp

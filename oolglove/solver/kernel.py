@@ -13,7 +13,7 @@ frame after the other in one loop, so `HandTracker.update` (one frame) and
    exponentially weighted sums), or none, or an outside estimator between `prepare` and
    `finish` (the split filter);
 5. joint angles within the limits, held for missing chains; forward kinematics (21
-   keypoints in H, `oolglove.hand.kinematics`).
+   keypoints in H, `oolglove.hand.kinematics.frame_keypoints`, the one keypoint kernel).
 
 Everything here is plain float arithmetic over numpy arrays, compiled by `oolglove._jit`.
 The constants and the state travel as flat float arrays whose layouts `solver.solve` builds
@@ -31,6 +31,7 @@ import math
 import numpy as np
 
 from oolglove._jit import njit
+from oolglove.hand.kinematics import frame_keypoints
 
 # ---------------------------------------------------------------- layouts (flat arrays)
 # chain constants C_CH (5, 10): one row per chain
@@ -400,8 +401,9 @@ def finish(solved, ok, abd, u, f1, f3, flex1, C, G, jlo, jhi, S):
     rows to use the coupling's f1 everywhere)."""
     n = solved.shape[0]
     q = np.empty((n, 20))
-    kp = np.zeros((n, 21, 3))
+    kp = np.empty((n, 21, 3))
     last = S[S_Q : S_Q + 20]
+    abd_sign = C[:, CH_ABD_SIGN].copy()
     for k in range(n):
         for c in range(5):
             if solved[k] and ok[k, c + 1]:
@@ -418,22 +420,7 @@ def finish(solved, ok, abd, u, f1, f3, flex1, C, G, jlo, jhi, S):
                     last[i] = min(max(vals[j], jlo[i]), jhi[i])
             for j in range(4):
                 q[k, 4 * c + j] = last[4 * c + j]
-        # forward kinematics: bone j of chain c along Rz(s abd) Ry(cumulative flexion) e_x
-        for c in range(5):
-            sa = C[c, CH_ABD_SIGN] * q[k, 4 * c + 1]
-            ca, sn = math.cos(sa), math.sin(sa)
-            b = 0.0
-            x, y, z = G[G_BASE, c, 0], G[G_BASE, c, 1], G[G_BASE, c, 2]
-            base = 1 + 4 * c
-            kp[k, base, 0], kp[k, base, 1], kp[k, base, 2] = x, y, z
-            for j in range(3):
-                b += q[k, 4 * c + (0, 2, 3)[j]]
-                cb = math.cos(b)
-                ln = G[G_LEN, c, j]
-                x += ln * (ca * cb)
-                y += ln * (sn * cb)
-                z -= ln * math.sin(b)
-                kp[k, base + 1 + j, 0], kp[k, base + 1 + j, 1], kp[k, base + 1 + j, 2] = x, y, z
+        frame_keypoints(q[k], abd_sign, G[G_BASE], G[G_LEN], kp[k])
     return q, kp
 
 
