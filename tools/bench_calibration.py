@@ -46,12 +46,17 @@ from pathlib import Path
 import numpy as np
 
 from calibration import HandMeasurements, estimate_profile
+from calibration.closure import CLOSURE_FINGERS, fit_closure
 from calibration.poses import TIMINGS
 from calibration.wizard import Wizard
 from oolglove import CalibrationProfile, HandTracker, rotations
 from oolglove.emulator.autopilot import Autopilot, draw_true_profile, finger_lengths_mm
+from oolglove.hand.kinematics import HandKinematics
+from oolglove.hand.names import CHAINS, FINGERS
+from oolglove.profile import HandGeometry
 from oolglove.sim.physics import GloveKinematics
 from oolglove.sim.simulator import Simulator
+from oolglove.sim.smooth import ramp_in
 
 DEG = np.pi / 180.0
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "handmotion"
@@ -63,12 +68,10 @@ def profile_errors(est: CalibrationProfile, true: CalibrationProfile) -> dict[st
     errors, bone length rms error (mm), MCP + thumb CMC position rms error (mm, 3-D) and
     sensor position rms error (mm, 3-D, the six modules on their segments)."""
     pairs = list(zip(est.imus, true.imus, strict=True))
-    mount = max(
-        np.degrees(
-            rotations.angle_between(np.array(e.q_segment_sensor), np.array(t.q_segment_sensor))
-        )
-        for e, t in pairs
-    )
+    per = [np.degrees(rotations.angle_between(np.array(e.q_segment_sensor),
+                                              np.array(t.q_segment_sensor)))
+           for e, t in pairs]  # fmt: skip
+    mount = max(per)
     gyro = max(np.abs(np.subtract(e.gyro_bias, t.gyro_bias)).max() for e, t in pairs) / DEG
     abias = max(np.abs(np.subtract(e.accel_bias, t.accel_bias)).max() for e, t in pairs)
     scale = max(np.abs(np.subtract(e.accel_scale, t.accel_scale)).max() for e, t in pairs)
@@ -86,6 +89,7 @@ def profile_errors(est: CalibrationProfile, true: CalibrationProfile) -> dict[st
         "mcp_mm": float(np.sqrt(np.mean(np.square(mcp)) * 3) * 1000.0),
         "sensor_mm": float(np.sqrt(np.mean(np.square(sens)) * 3) * 1000.0),
         "mount_deg": float(mount),
+        "mount_module": float(int(np.argmax(per))),
         "gyro_dps": float(gyro),
         "accel_mg": float(abias / 9.80665 * 1000.0),
         "scale_pct": float(scale * 100.0),
@@ -186,6 +190,167 @@ def keypoint_rms(profile: CalibrationProfile, r, t0: float = 1.5) -> float:
     return float(np.sqrt((err**2).mean(0)).mean() * 1000.0)
 
 
+#: The decomposition's variants (``--decompose``): the estimated profile with one group of
+#: quantities set to the truth.
+GROUPS = (
+    "finger_bones",
+    "mcp",
+    "mcp_x_shift",
+    "thumb",
+    "sensors",
+    "mounts",
+    "geometry",
+    "geometry_but_x_shift",
+)
+
+
+def with_truth(est: CalibrationProfile, true: CalibrationProfile, group: str) -> CalibrationProfile:
+    """``est`` with one group of quantities set to the truth: ``finger_bones`` the four
+    fingers' bones, ``mcp`` the four finger MCPs, ``mcp_x_shift`` every base (MCPs and thumb
+    CMC) moved along x by the finger MCPs' mean x error (the hand module's position along the
+    hand, which only the ruler's hand length pins), ``thumb`` the thumb CMC and bones,
+    ``sensors`` the sensor positions, ``mounts`` the mount rotations, ``geometry`` all bases
+    and bones, ``geometry_but_x_shift`` the true geometry moved along x by the estimate's
+    ``mcp_x_shift`` (what is left when all but the hand length is right)."""
+    if group == "geometry_but_x_shift":
+        shifted = with_truth(est, true, "mcp_x_shift").geometry
+        dx = shifted.mcp_positions["middle"][0] - est.geometry.mcp_positions["middle"][0]
+        gt = true.geometry
+        move = lambda v: tuple(np.add(v, [-dx, 0.0, 0.0]))  # noqa: E731
+        geom = HandGeometry({f: move(gt.mcp_positions[f]) for f in FINGERS}, move(gt.thumb_cmc),
+                            dict(gt.bone_lengths))  # fmt: skip
+        return replace(est, geometry=geom)
+    ge, gt = est.geometry, true.geometry
+    mcp = {f: np.array(ge.mcp_positions[f]) for f in FINGERS}
+    cmc, bones, imus = np.array(ge.thumb_cmc), dict(ge.bone_lengths), est.imus
+    if group in ("finger_bones", "geometry"):
+        bones.update({c: gt.bone_lengths[c] for c in CHAINS[1:]})
+    if group in ("mcp", "geometry"):
+        mcp = {f: np.array(gt.mcp_positions[f]) for f in FINGERS}
+    if group == "mcp_x_shift":
+        dx = np.mean([gt.mcp_positions[f][0] - mcp[f][0] for f in FINGERS])
+        shift = np.array([dx, 0.0, 0.0])
+        mcp = {f: v + shift for f, v in mcp.items()}
+        cmc = cmc + shift
+    if group in ("thumb", "geometry"):
+        cmc, bones["thumb"] = np.array(gt.thumb_cmc), gt.bone_lengths["thumb"]
+    if group == "sensors":
+        imus = tuple(replace(e, position=t.position) for e, t in zip(imus, true.imus, strict=True))
+    if group == "mounts":
+        imus = tuple(replace(e, q_segment_sensor=t.q_segment_sensor)
+                     for e, t in zip(imus, true.imus, strict=True))  # fmt: skip
+    if group not in GROUPS:
+        raise ValueError(f"group: expected one of {GROUPS}, got {group!r}")
+    geom = HandGeometry({f: tuple(v) for f, v in mcp.items()}, tuple(cmc), bones)
+    return replace(est, geometry=geom, imus=imus)
+
+
+# ----------------------------------------------------------------- the closure experiment
+#: Drive indices (curl, abduction) of each finger (`oolglove.sim.motion.DRIVE_NAMES`).
+_PAIR = {"index": (2, 3), "middle": (4, 5), "ring": (6, 7), "little": (8, 9)}
+_TIP = {"thumb": 4, "index": 8, "middle": 12, "ring": 16, "little": 20}
+#: The closure IK's drive bounds (thumb abduction, thumb curl, finger curl, finger
+#: abduction), rad: the joint limits' reach, wider than the presets' safe ranges.
+_IK_LO = np.array([-0.25, -0.3, -0.1, -0.5])
+_IK_HI = np.array([1.05, 2.0, 3.4, 0.7])
+
+
+class ClosureFingers:
+    """Finger drives of a closure session: flat for ``t0`` s (the tracker's start), then each
+    key pose in turn (move ``move`` s, hold ``hold`` s, back, rest); a person's own constant
+    departure from the coupling (``offsets`` (2, 5), `FingerMotion.coupling_offsets`)."""
+
+    def __init__(self, keys, offsets, t0=2.0, move=0.8, hold=1.5, rest=0.5) -> None:
+        self.keys, self.off = keys, offsets
+        self.t0, self.move, self.hold = t0, move, hold
+        self.period = 2 * move + hold + rest
+
+    def windows(self) -> list[tuple[float, float]]:
+        return [(self.t0 + k * self.period + self.move, self.hold) for k in range(len(self.keys))]
+
+    def coupling_offsets(self, t: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(self.off, (*np.shape(t), 2, 5)).copy()
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, float)
+        out = np.zeros((*t.shape, 10))
+        for k, d in enumerate(self.keys):
+            a = self.t0 + k * self.period
+            env = ramp_in(t, a, self.move) * (1 - ramp_in(t, a + self.move + self.hold, self.move))
+            out += env[..., None] * d
+        return out
+
+
+def closure_keys(true_hand, geometry, side, offsets, rng, contact_m, max_miss=0.001):
+    """Drive keys of the closures the true hand can reach (thumb tip on a fingertip, off by a
+    random contact offset N(0, contact_m) per axis): per finger the least-squares IK from
+    three starts and two more with the finger's curl pinned 0.35 rad either side. Returns
+    (keys, finger names, [(finger, miss m)] of every attempt); a key is kept when the IK
+    reaches within ``max_miss``."""
+    from scipy.optimize import least_squares
+
+    kin = HandKinematics(geometry, side)
+    keys, names, miss = [], [], []
+    for f in CLOSURE_FINGERS:
+        i, j = _PAIR[f]
+        delta = rng.normal(0.0, contact_m, 3)
+
+        def drives(z, curl=None, i=i, j=j):
+            d = np.zeros(10)
+            if curl is None:
+                d[[0, 1, i, j]] = z
+            else:
+                d[[0, 1, j]], d[i] = z, curl
+            return d
+
+        def res(z, curl=None, f=f, delta=delta, drives=drives):
+            kp = kin.fk(true_hand.joints(drives(z, curl), np.array(0.0), offsets)).keypoints
+            return kp[_TIP["thumb"]] - kp[_TIP[f]] - delta
+
+        best = min((least_squares(res, z0, bounds=(_IK_LO, _IK_HI))
+                    for z0 in ([0.4, 0.8, 1.5, 0.0], [0.7, 1.2, 2.0, 0.0], [0.8, 1.4, 2.5, 0.1])),
+                   key=lambda s: s.cost)  # fmt: skip
+        sols = [(drives(best.x), float(np.linalg.norm(best.fun)))]
+        k3 = [0, 1, 3]
+        for dc in (-0.35, 0.35):
+            c = float(np.clip(best.x[2] + dc, _IK_LO[2], _IK_HI[2]))
+            sol = least_squares(lambda z, c=c, res=res: res(z, c), best.x[k3],
+                                bounds=(_IK_LO[k3], _IK_HI[k3]))  # fmt: skip
+            sols.append((drives(sol.x, c), float(np.linalg.norm(sol.fun))))
+        for d, m in sols:
+            miss.append((f, m))
+            if m < max_miss:
+                keys.append(d)
+                names.append(f)
+    return keys, names, miss
+
+
+def closure_session(true: CalibrationProfile, seed: int, contact_m=0.002, split_sd=0.1):
+    """A simulated closure take on the true hand (resting, heading fixed): (SimResult,
+    [(finger, (hold start, hold s))], IK misses). ``split_sd``: the person's own constant
+    MCP share and DIP ratio change per chain (the tracker assumes its prior)."""
+    rng = np.random.default_rng([seed, 93])
+    offsets = rng.normal(0.0, split_sd, (2, 5))
+    sim = Simulator("still", RATE, _bare(true), "bmi270", "follow_model", seed, "none", 1.5, 0.0)
+    sim.true_hand.profile = _bare(true)
+    keys, names, miss = closure_keys(sim.true_hand, true.geometry, true.side, offsets, rng,
+                                     contact_m)  # fmt: skip
+    fingers = ClosureFingers(keys, offsets)
+    sim.glove = GloveKinematics(fingers, sim.glove.hand, sim.true_hand)
+    _with_true_sensors(sim, true)
+    r = sim.run(fingers.t0 + len(keys) * fingers.period + 0.5)
+    return r, list(zip(names, fingers.windows(), strict=True)), miss
+
+
+def closure_profile(est: CalibrationProfile, r, windows):
+    """The estimated profile updated by the closures (`calibration.closure.fit_closure`,
+    the tracker's mean joint angles over the middle half of each hold) and its Quality."""
+    q = HandTracker(est).process_states(r.t, r.accel, r.gyro)["joint_angles"]
+    holds = [(f, q[(r.t >= a + 0.25 * h) & (r.t <= a + 0.75 * h)].mean(0)) for f, (a, h) in windows]
+    fit = fit_closure(est.geometry, est.side, holds)
+    return replace(est, geometry=fit.geometry), fit.quality
+
+
 def _summary(rows: np.ndarray, width: int = 10) -> list[str]:
     out = []
     for name, f in (
@@ -231,6 +396,60 @@ def _ratio_summary(name: str, rows: list[dict[str, float]]) -> str:
             f"{stat('r_tg')}")  # fmt: skip
 
 
+def decompose(done, presets, duration: float) -> None:
+    """The ratio estimated / true with each group of quantities set to the truth
+    (:func:`with_truth`), per seed and preset, and the means."""
+    print(f"\ndecomposition: ratio to the true profile with one group set to the truth "
+          f"({duration:g} s sessions)")  # fmt: skip
+    print(f"{'seed':>4} {'preset':>8} {'est':>6} " + " ".join(f"{g[:11]:>11}" for g in GROUPS))
+    acc = {p: [] for p in presets}
+    for seed, est, _, _, true in done:
+        for preset in presets:
+            r = simulated_session(true, preset, duration, seed)
+            kt = keypoint_rms(true, r)
+            row = [keypoint_rms(est, r) / kt]
+            row += [keypoint_rms(with_truth(est, true, g), r) / kt for g in GROUPS]
+            acc[preset].append(row)
+            print(f"{seed:>4} {preset:>8} {row[0]:>6.3f} "
+                  + " ".join(f"{v:>11.3f}" for v in row[1:]))  # fmt: skip
+    for preset in presets:
+        m = np.mean(acc[preset], axis=0)
+        print(f"mean {preset:>8} {m[0]:>6.3f} " + " ".join(f"{v:>11.3f}" for v in m[1:]))
+
+
+def closure_experiment(done, presets, duration: float) -> None:
+    """Each estimated profile updated by a simulated closure take (:func:`closure_session`:
+    a person's own split (sd 0.1) and a 2 mm contact offset; ``ideal``: neither), and the
+    ratio on the simulator scenarios."""
+    print(f"\nclosure experiment: thumb tip on each fingertip the true hand can reach; "
+          f"ratio to the true profile ({duration:g} s sessions)")  # fmt: skip
+    print(f"{'seed':>4} {'reached':>16} {'pass':>5} {'gap':>5} {'cmc':>5} {'cmc.cl':>6} "
+          f"{'cmc.id':>6} " + " ".join(f"{p[:6] + x:>10}" for p in presets
+                                        for x in ('.est', '.cl', '.id')))  # fmt: skip
+    acc = []
+    for seed, est, _, _, true in done:
+        r, win, _ = closure_session(true, seed)
+        p_cl, q_cl = closure_profile(est, r, win)
+        r0, win0, _ = closure_session(true, seed, contact_m=0.0, split_sd=0.0)
+        p_id, _ = closure_profile(est, r0, win0)
+        cmc = [np.linalg.norm(np.subtract(p.geometry.thumb_cmc, true.geometry.thumb_cmc)) * 1e3
+               for p in (est, p_cl, p_id)]  # fmt: skip
+        row = []
+        for preset in presets:
+            rr = simulated_session(true, preset, duration, seed)
+            kt = keypoint_rms(true, rr)
+            row += [keypoint_rms(p, rr) / kt for p in (est, p_cl, p_id)]
+        acc.append(row)
+        reached = ",".join(sorted({f[0] + str(sum(1 for g, _ in win if g == f)) for f, _ in win}))
+        gap = q_cl.figures.get("gap_prior_rms_mm", np.nan)
+        print(f"{seed:>4} {reached:>16} {'yes' if q_cl.passed else 'no':>5} {gap:>5.1f} "
+              f"{cmc[0]:>5.1f} {cmc[1]:>6.1f} {cmc[2]:>6.1f} "
+              + " ".join(f"{v:>10.3f}" for v in row))  # fmt: skip
+    m = np.mean(acc, axis=0)
+    print(f"{'mean':>4} {'':>16} {'':>5} {'':>5} {'':>5} {'':>6} {'':>6} "
+          + " ".join(f"{v:>10.3f}" for v in m))  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=20, help="random true profiles (seeds)")
@@ -241,6 +460,13 @@ def main() -> None:
                     help="wizard timings (fast: the tests' smoke run)")  # fmt: skip
     ap.add_argument("--real-duration", type=float, default=None,
                     help="s of each recording (default: all of it)")  # fmt: skip
+    ap.add_argument("--decompose", action="store_true",
+                    help="simulator scenarios: the ratio with each group of quantities set to "
+                    "the truth (GROUPS)")  # fmt: skip
+    ap.add_argument("--closure", action="store_true",
+                    help="the closure experiment: each estimated profile updated by simulated "
+                    "thumb-to-fingertip closures (calibration.closure), on the simulator "
+                    "scenarios")  # fmt: skip
     args = ap.parse_args()
 
     keys = ("wizard_s", "cpu_s", "mount_deg", "gyro_dps", "bone_mm", "mcp_mm", "sensor_mm",
@@ -286,6 +512,10 @@ def main() -> None:
                 print(f"{seed:>4} {preset:>8} " + _tracker_line(row))
         for preset in presets:
             print(_ratio_summary(preset, per[preset]))
+        if args.decompose:
+            decompose(done, presets, args.duration)
+        if args.closure:
+            closure_experiment(done, presets, args.duration)
 
     paths = sorted(glob.glob(str(DATA / "*.npz")))
     if not args.no_realmotion and paths:
