@@ -469,3 +469,64 @@ def test_pair_filter_gives_the_same_solve(right):
     assert full._pair_on.all()
     assert max(n_on) < len(cfg.collision.pairs) and np.mean(n_on) < 0.5 * len(cfg.collision.pairs)
     assert filtered.collisions() == [] and filtered._pair_on.sum() == n_on[-1]
+
+
+def test_frame_kernels_match_their_numpy(right):
+    """The compiled per-frame arithmetic equals the numpy it replaces: the keypoint check,
+    the chains' bones, the per-finger targets (`targets`), the human angles
+    (`joint_angles_from_keypoints`), the pinch blends and the tip errors."""
+    from oolglove.retarget import _kin
+    from oolglove.retarget.dexhand import MAX_KEYPOINT_RADIUS_M
+    from oolglove.retarget.human import joint_angles_from_keypoints
+
+    rng = np.random.default_rng(5)
+    frames = list(recorded(50, start=300)) + [flat_hand() + rng.normal(0, 0.01, (21, 3))
+                                              for _ in range(50)]  # fmt: skip
+    rt, r2 = right, MAX_KEYPOINT_RADIUS_M**2
+    cfg = rt.config
+    for kp in frames:
+        assert _kin.check_frame(kp, r2) == 0
+        n = len(rt._chain_kp)
+        bones, lengths = np.empty((n, 3, 3)), np.empty((n, 3))
+        _kin.chain_bones(kp, rt._chain_kp, bones, lengths)
+        pts = kp[rt._chain_kp]
+        np.testing.assert_array_equal(bones, pts[:, 1:] - pts[:, :-1])
+        np.testing.assert_allclose(lengths, np.linalg.norm(bones, axis=-1), rtol=1e-15)
+        out = np.empty((21, 3))
+        ratio = rt._chain_len / lengths
+        _kin.chain_targets(kp, bones, ratio, rt._R, rt._scale, rt._offset, rt._chain_kp,
+                           rt._chain_base, rt._chain_rot_T, out)  # fmt: skip
+        np.testing.assert_allclose(out, rt.targets(kp, lengths=lengths), atol=1e-15)
+        human = np.empty(20)
+        _kin.human_angles(bones, rt._abd_sign, human)
+        np.testing.assert_allclose(human, joint_angles_from_keypoints(kp, "right"), atol=1e-14)
+        pk = rt._pinch_kp
+        blend, dist = np.empty(len(pk)), np.empty(len(pk))
+        scale = rng.uniform(0.8, 1.3, len(pk))
+        _kin.pinch_blends(kp, pk, rt._pinch_engage, rt._pinch_span, scale, rt._pinch_min,
+                          blend, dist)  # fmt: skip
+        d = np.linalg.norm(kp[pk[:, 0]] - kp[pk[:, 1]], axis=1)
+        np.testing.assert_allclose(
+            blend, np.clip((rt._pinch_engage - d) / rt._pinch_span, 0, 1), atol=1e-15
+        )
+        np.testing.assert_allclose(dist, np.maximum(scale * d, rt._pinch_min), atol=1e-15)
+        pos = rng.normal(0, 0.05, (len(cfg.fingertips), 3))
+        err = np.empty(len(pos))
+        worst = _kin.tip_errors(pos, out, rt._tip_kp_array, err)
+        ref = np.linalg.norm(pos - out[rt._tip_kp_array], axis=1)
+        np.testing.assert_allclose(err, ref, rtol=1e-15)
+        assert worst == ref.max()
+    # the check says why not, as numpy would
+    bad = flat_hand()
+    bad[7, 1] = np.nan
+    assert _kin.check_frame(bad, r2) == 1
+    bad[7, 1] = np.inf
+    assert _kin.check_frame(bad, r2) == 1
+    far = flat_hand()
+    far[20] = [0.0, 0.0, 0.51]
+    assert _kin.check_frame(far, r2) == 2
+    far[20] = [1e200, 0, 0]  # overflows to inf: too far, not finite-looking
+    assert _kin.check_frame(far, r2) == 2
+    nan_err = np.empty(2)
+    assert np.isnan(_kin.tip_errors(np.array([[0.0, 0, 0], [np.nan, 0, 0]]), out,
+                                    np.array([0, 1]), nan_err))  # fmt: skip

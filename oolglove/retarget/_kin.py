@@ -209,3 +209,109 @@ class HandKinematics:
         _kinematics(q, self.parent, self.qidx, self.jR, self.jp, self.axis, self.fj, self.fR,
                     self.fp, self.cj, self.ca, self.cb, self.cr, self.pa, self.pb, self.oR,
                     self.op, self.pos, self.rot, self.dist)  # fmt: skip
+
+
+# -- the per-frame arithmetic around the QP (small arrays: numpy's per-call overhead is most
+# of its cost there); `DexHandRetargeter` keeps the numpy versions as its public, batched API
+
+
+@njit
+def check_frame(kp, max_r2):
+    """0 if every value of the keypoints (21, 3) is finite and every point within
+    sqrt(max_r2) m of the wrist (keypoint 0); 1: a non-finite value; 2: a point too far."""
+    for i in range(kp.shape[0]):
+        for j in range(3):
+            if not np.isfinite(kp[i, j]):
+                return 1
+    for i in range(kp.shape[0]):
+        dx, dy, dz = kp[i, 0] - kp[0, 0], kp[i, 1] - kp[0, 1], kp[i, 2] - kp[0, 2]
+        if dx * dx + dy * dy + dz * dz > max_r2:
+            return 2
+    return 0
+
+
+@njit
+def chain_bones(kp, chain_kp, bones, lengths):
+    """The bones (n, 3, 3) m of the chains chain_kp (n, 4) and their lengths (n, 3)."""
+    for c in range(chain_kp.shape[0]):
+        for b in range(3):
+            s = 0.0
+            for r in range(3):
+                v = kp[chain_kp[c, b + 1], r] - kp[chain_kp[c, b], r]
+                bones[c, b, r] = v
+                s += v * v
+            lengths[c, b] = np.sqrt(s)
+
+
+@njit
+def chain_targets(kp, bones, ratio, R, scale, offset, chain_kp, chain_base, chain_rot_T, out):
+    """`DexHandRetargeter.targets` of one frame (per-finger scaling) into out (21, 3): every
+    keypoint ``R @ (scale * p) + offset``, then each chain rebuilt from its robot base, bone by
+    bone, each human bone scaled by ratio (n, 3) and turned by its chain's rotation."""
+    for i in range(kp.shape[0]):
+        for r in range(3):
+            out[i, r] = scale * (R[r, 0] * kp[i, 0] + R[r, 1] * kp[i, 1] + R[r, 2] * kp[i, 2])
+            out[i, r] += offset[r]
+    for c in range(chain_kp.shape[0]):
+        x, y, z = chain_base[c, 0], chain_base[c, 1], chain_base[c, 2]
+        k = chain_kp[c, 0]
+        out[k, 0], out[k, 1], out[k, 2] = x, y, z
+        for b in range(3):
+            v0, v1, v2 = (
+                bones[c, b, 0] * ratio[c, b],
+                bones[c, b, 1] * ratio[c, b],
+                bones[c, b, 2] * ratio[c, b],
+            )
+            x += v0 * chain_rot_T[c, 0, 0] + v1 * chain_rot_T[c, 1, 0] + v2 * chain_rot_T[c, 2, 0]
+            y += v0 * chain_rot_T[c, 0, 1] + v1 * chain_rot_T[c, 1, 1] + v2 * chain_rot_T[c, 2, 1]
+            z += v0 * chain_rot_T[c, 0, 2] + v1 * chain_rot_T[c, 1, 2] + v2 * chain_rot_T[c, 2, 2]
+            k = chain_kp[c, b + 1]
+            out[k, 0], out[k, 1], out[k, 2] = x, y, z
+
+
+@njit
+def _wrap(a):
+    """An angle wrapped into [-pi, pi), as numpy's ``(a + pi) % (2 pi) - pi``."""
+    return np.mod(a + np.pi, 2 * np.pi) - np.pi
+
+
+@njit
+def human_angles(bones, abd_sign, out):
+    """`oolglove.retarget.human.joint_angles_from_keypoints` from the five chains' bones
+    (5, 3, 3) m (`CHAIN_KEYPOINTS` order) into out (20,)."""
+    for c in range(5):
+        alpha = np.arctan2(bones[c, 0, 1], bones[c, 0, 0])
+        ca, sa = np.cos(alpha), np.sin(alpha)
+        b0 = np.arctan2(-bones[c, 0, 2], ca * bones[c, 0, 0] + sa * bones[c, 0, 1])
+        b1 = np.arctan2(-bones[c, 1, 2], ca * bones[c, 1, 0] + sa * bones[c, 1, 1])
+        b2 = np.arctan2(-bones[c, 2, 2], ca * bones[c, 2, 0] + sa * bones[c, 2, 1])
+        out[4 * c] = b0
+        out[4 * c + 1] = abd_sign[c] * alpha
+        out[4 * c + 2] = _wrap(b1 - b0)
+        out[4 * c + 3] = _wrap(b2 - b1)
+
+
+@njit
+def pinch_blends(kp, pk, engage, span, scale, floor, blend, dist):
+    """Per pinch k (keypoints pk[k]): the human distance d, the blend
+    ``clip((engage - d) / span, 0, 1)`` and the robot's target distance
+    ``max(scale * d, floor)`` (m)."""
+    for k in range(pk.shape[0]):
+        a, b = pk[k, 0], pk[k, 1]
+        dx, dy, dz = kp[a, 0] - kp[b, 0], kp[a, 1] - kp[b, 1], kp[a, 2] - kp[b, 2]
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        blend[k] = min(max((engage[k] - d) / span[k], 0.0), 1.0)
+        dist[k] = max(scale[k] * d, floor[k])
+
+
+@njit
+def tip_errors(pos, world, tip_kp, out):
+    """out[k] = |pos[k] - world[tip_kp[k]]| (m); returns the largest."""
+    worst = 0.0
+    for k in range(tip_kp.shape[0]):
+        j = tip_kp[k]
+        dx, dy, dz = pos[k, 0] - world[j, 0], pos[k, 1] - world[j, 1], pos[k, 2] - world[j, 2]
+        out[k] = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if not out[k] <= worst:  # NaN propagates, as numpy's max
+            worst = out[k]
+    return worst

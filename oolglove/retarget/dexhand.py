@@ -58,10 +58,12 @@ from pathlib import Path
 import numpy as np
 
 from oolglove.hand.names import JOINT_NAMES, N_JOINTS
+from oolglove.retarget import _kin
 from oolglove.retarget._kin import HandKinematics
 from oolglove.retarget.config import ConfigError, RetargetConfig, load_config
 from oolglove.retarget.filters import LowPassFilter, NoFilter, OneEuroFilter
 from oolglove.retarget.human import (
+    _ABD_SIGN,
     CHAIN_KEYPOINTS,
     BoneLengths,
     joint_angles_from_keypoints,
@@ -199,6 +201,8 @@ def check_keypoints(keypoints) -> np.ndarray:
         raise RetargetInputError(f"keypoints: not a numeric array ({e})") from None
     if kp.shape != (21, 3):
         raise RetargetInputError(f"keypoints: expected shape (21, 3), got {kp.shape}")
+    if _kin.check_frame(kp, MAX_KEYPOINT_RADIUS_M**2) == 0:  # compiled: the usual frame
+        return kp
     if not np.isfinite(kp).all():
         bad = ~np.isfinite(kp).all(axis=1)
         raise RetargetInputError(f"keypoints: NaN or inf at keypoint(s) {np.flatnonzero(bad)}")
@@ -454,6 +458,7 @@ class DexHandRetargeter:
         self._kp_chain = {int(kp): k for k, c in enumerate(cfg.chains) for kp in c.keypoints}
         # the five human chains in their order: their bones serve the human joint angles too
         self._chains_are_human = bool(np.array_equal(self._chain_kp, CHAIN_KEYPOINTS))
+        self._abd_sign = _ABD_SIGN[cfg.side].astype(float)
         self._ratio: list[float] = []
         self._chain_rot_T = np.ascontiguousarray(self._chain_rot.transpose(0, 2, 1))
         self._bone_ratio = np.ones((n, 3, 1))
@@ -515,6 +520,7 @@ class DexHandRetargeter:
         solver.dt = 1.0 / (cfg.solver.rate_hz * cfg.solver.iterations)
         self._tip_tasks = []
         self._tip_keypoints = [t.keypoint for t in cfg.fingertips]
+        self._tip_kp_array = np.array(self._tip_keypoints, dtype=np.int64)
         self._tip_frame_names = [t.frame for t in cfg.fingertips]
         for k, t in enumerate(cfg.fingertips):
             task = solver.add_position_task(t.frame, np.zeros(3))
@@ -784,20 +790,27 @@ class DexHandRetargeter:
         bones = None
         if self.config.scaling == "per_finger":
             # the chains' bones once: their lengths feed the median, then the targets
-            pts = kp[self._chain_kp]
-            bones = pts[:, 1:] - pts[:, :-1]
-            lengths = np.sqrt(np.einsum("ijk,ijk->ij", bones, bones))
+            # (compiled kernels: the numpy of `targets` and `joint_angles_from_keypoints`)
+            n = len(self._chain_kp)
+            bones, lengths = np.empty((n, 3, 3)), np.empty((n, 3))
+            _kin.chain_bones(kp, self._chain_kp, bones, lengths)
             if self._lengths.update(kp, lengths) is None:  # no usable frame yet: its own
-                ratio = (self._chain_len / np.maximum(lengths, 1e-3))[..., None]
+                ratio = self._chain_len / np.maximum(lengths, 1e-3)
             else:
-                ratio = self._median_ratio()
-            base = self._chain_targets(kp, bones, ratio)
+                ratio = self._median_ratio()[..., 0]
+            base = np.empty((21, 3))
+            _kin.chain_targets(
+                kp, bones, ratio, self._R, self._scale, self._offset, self._chain_kp,
+                self._chain_base, self._chain_rot_T, base,
+            )  # fmt: skip
         else:
             base = self.targets(kp)
         if self._human_posture and human is None:
-            human = joint_angles_from_keypoints(
-                kp, self.side, bones if self._chains_are_human else None
-            )
+            if bones is not None and self._chains_are_human:
+                human = np.empty(N_JOINTS)
+                _kin.human_angles(bones, self._abd_sign, human)
+            else:
+                human = joint_angles_from_keypoints(kp, self.side)
         return self._solve(kp, human, base)
 
     def human_posture(self, joint_angles) -> dict[str, float]:
@@ -889,11 +902,9 @@ class DexHandRetargeter:
         blends: list[float] = []
         engaged = False
         if self._pinch_tasks:
-            pk = self._pinch_kp
-            d_h = kp[pk[:, 0]] - kp[pk[:, 1]]
-            d_h = np.sqrt(np.einsum("ij,ij->i", d_h, d_h))
-            blend = np.minimum(np.maximum((self._pinch_engage - d_h) / self._pinch_span, 0.0), 1.0)
-            dist = np.maximum(self._pinch_scales() * d_h, self._pinch_min)
+            blend, dist = np.empty(len(self._pinch_tasks)), np.empty(len(self._pinch_tasks))
+            _kin.pinch_blends(kp, self._pinch_kp, self._pinch_engage, self._pinch_span,
+                              self._pinch_scales(), self._pinch_min, blend, dist)  # fmt: skip
             for task, d in zip(self._pinch_tasks, dist.tolist(), strict=True):
                 task.distance = d
             blends = blend.tolist()
@@ -995,8 +1006,8 @@ class DexHandRetargeter:
             tips = kin.pos[: len(self._tip_frame_names)]
         else:
             tips = self._frames_world(self._tip_frame_names)
-        self._tip_err = np.sqrt(((tips - world[self._tip_keypoints]) ** 2).sum(axis=1))
-        err = float(self._tip_err.max())
+        self._tip_err = np.empty(len(tips))
+        err = _kin.tip_errors(tips, world, self._tip_kp_array, self._tip_err)
         if status is SolveStatus.OK and err > cfg.solver.max_error_m:
             status = SolveStatus.NOT_CONVERGED
             message = f"a fingertip is {1000 * err:.1f} mm from its target"
