@@ -3,48 +3,243 @@
 `oolglove.solver.split` fits a share correction that it holds constant over a 0.5 s window.
 On real grasps the split changes faster than that, and the relative acceleration it explains
 is then mostly the split's own rate and acceleration, which that model leaves out. This
-filter models them: per chain (IMU on the chain's second bone), the first flexion is
-``th = th0 + e`` with ``th0`` the coupling prior's, and the state is
+filter models them: per chain (IMU on the chain's second bone), with ``u`` the observed
+flexion sum (MCP + PIP) and ``th0 = f1(u)`` the coupling prior's first flexion, the first
+flexion is ``th = th0 + m u`` (``m``: the deviation of the MCP share from the prior's), and
+the state is
 
-    x = [e, e', e'', b_x, b_y, b_z]
+    x = [m, m', m'', b_x, b_y, b_z]
 
-(rad, rad/s, rad/s^2; b, m/s^2, a slowly wandering offset of the measured relative
-acceleration: gravity leaking through small orientation errors). The process model is a
-constant-acceleration model with white jerk (``jerk``, rad^2/s^5 per s) whose deviation leaks
-toward 0 (the prior) with time constant ``tau`` s and its rate and acceleration with
-``rate_tau``, and a random-walk offset (``offset_rw``, (m/s^2)^2 per s). The measurement is
-the chain sensor's acceleration relative to the hand sensor's, both rotated to W (gravity
-and the hand's translation cancel):
+(share, 1/s, 1/s^2; b, m/s^2, a slowly wandering offset of the measured relative
+acceleration: gravity leaking through small orientation errors). The deviation is a share,
+as in the window estimator: a straight finger (u ~ 0) has no split to get wrong, and its
+first flexion is the prior's whatever the filter believes (a deviation in radians let
+spread and abduction motion push straight fingers into a hyperextended MCP). The process
+model is a constant-acceleration model with white jerk (``jerk``, 1/s^5 per s) whose
+deviation decays toward 0 (the prior) with time constant ``tau`` s and its rate and
+acceleration with ``rate_tau`` (factors exp(-dt/tau)), and a random-walk offset
+(``offset_rw``, (m/s^2)^2 per s). The measurement is the chain sensor's acceleration
+relative to the hand sensor's, both rotated to W (gravity and the hand's translation
+cancel):
 
     a_rel = A'' + d^2/dt^2 [M(t) v(th)],   M = L0 R_WH Rz(s abd),   v(th) = (cos th, 0, -sin th)
 
 with ``A`` the sensor's offset from the PIP joint and the hand sensor (from the bone's
-orientation, known) and ``L0`` the first bone's length: nonlinear in ``e, e', e''`` and
-linearised at the estimate (EKF), with noise ``accel_sd`` m/s^2 per axis. The derivatives of
-``A``, ``M`` and ``th0`` are second differences over three frames, so the measurement is
-centred on the previous frame: frame k's first flexion is ``th0_k + e`` with ``e`` updated
-through frame k - 1 (causal, 5 ms behind at 200 Hz). A frame interval above ``max_dt``, a
-missing module, the first frames, and a chain whose bone turns slower than ``min_rate``
-rad/s (a still chain cannot tell a split from an acceleration offset: the deviation's
-acceleration would absorb the offset and run away) skip the update: the deviation holds and
-leaks toward the prior, its rate and acceleration are set to 0. The first
-flexion is kept within what leaves both flexions inside their limits.
+orientation, known) and ``L0`` the first bone's length: nonlinear in the state (through
+``th``, ``th' = th0' + m' u + m u'`` and ``th'' = th0'' + m'' u + 2 m' u' + m u''``),
+linearised at the estimate (EKF), with noise ``accel_sd`` m/s^2 per axis (it stands mostly
+for the orientation errors' gravity leakage: with true orientations the model's residual on
+the simulator is ~0.002 m/s^2, with the fusion's ~0.05). The derivatives of ``A``, ``M``,
+``u`` and ``th0`` are second differences over three frames, so the measurement is centred on
+the previous frame: frame k's first flexion is ``th0_k + m u_k`` with ``m`` updated through
+frame k - 1 (causal, 5 ms behind at 200 Hz). A frame interval above ``max_dt``, a missing
+module, the first frames, and a chain whose bone turns slower than ``min_rate`` rad/s (a
+still chain cannot tell a split from an acceleration offset) skip the update: the deviation
+holds (and decays), its rate and acceleration are set to 0. ``m`` is kept within
+``max_share_change`` (after every step) and, at each update, within what leaves both
+flexions inside their limits.
 
-`SplitFilter.run` has `SplitEstimator.run`'s signature and steps the frames one by one in
-both `update` and `process`, so the two entry points give the same result; it costs a
-Python loop per frame (tens of microseconds), which is why it is not the default.
+`SplitFilter.run` has `SplitEstimator.run`'s signature: the frame-independent parts are
+vectorised over the frames, the per-frame recursion is one compiled loop (`_filter_frames`,
+`oolglove._jit.njit`) that continues across calls, so one frame at a time and a batch give
+the same result.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from oolglove._jit import njit
 from oolglove.hand.limits import JOINT_LOWER, JOINT_UPPER
 from oolglove.solver.chains import ChainSetup
 
 
+@njit
+def _inv3(S, out):
+    """out = inverse of the 3 x 3 matrix S (adjugate over determinant)."""
+    a, b, c = S[0, 0], S[0, 1], S[0, 2]
+    d, e, f = S[1, 0], S[1, 1], S[1, 2]
+    g, h, i = S[2, 0], S[2, 1], S[2, 2]
+    c00, c01, c02 = e * i - f * h, f * g - d * i, d * h - e * g
+    r = 1.0 / (a * c00 + b * c01 + c * c02)
+    out[0, 0], out[0, 1], out[0, 2] = c00 * r, (c * h - b * i) * r, (b * f - c * e) * r
+    out[1, 0], out[1, 1], out[1, 2] = c01 * r, (a * i - c * g) * r, (c * d - a * f) * r
+    out[2, 0], out[2, 1], out[2, 2] = c02 * r, (b * g - a * h) * r, (a * e - b * d) * r
+
+
+@njit
+def _filter_frames(t, A, M, th0, y, u, ok, first, x, P, t_state, prm, lims, out):
+    """Step the filter over frames ``first..N-1`` of (t (N,), A (N,5,3), M (N,5,3,3),
+    th0 (N,5), y (N,5,3), u (N,5), ok (N,5) bool): rows before ``first`` are the frames seen
+    before (at most two). x (5, 6), P (5, 6, 6) and t_state (1,) (NaN: none yet) are
+    updated in place; out (N - first, 5) receives the first flexions. prm: jerk, tau,
+    rate_tau, offset_rw, accel_sd, min_rate, max_dt, max_share; lims (4, 5): lo1, hi1,
+    lo2, hi2."""
+    jerk, tau, rate_tau, offset_rw = prm[0], prm[1], prm[2], prm[3]
+    r2, min_rate, max_dt, max_share = prm[4] * prm[4], prm[5], prm[6], prm[7]
+    Fm = np.zeros((6, 6))
+    Q = np.zeros((6, 6))
+    H = np.zeros((3, 6))
+    PHt = np.zeros((6, 3))
+    S = np.zeros((3, 3))
+    Si = np.zeros((3, 3))
+    K = np.zeros((6, 3))
+    KH = np.zeros((6, 6))
+    T6 = np.zeros((6, 6))
+    Pn = np.zeros((6, 6))
+    Md = np.zeros((3, 3, 3))  # M, M', M'' of one chain
+    vs = np.zeros((2, 3))  # v, dv/dth
+    MV = np.zeros((3, 2, 3))  # (M, M', M'') @ (v, vt)
+    h = np.zeros(3)
+    nu = np.zeros(3)
+    for k in range(first, t.shape[0]):
+        if k >= 2:
+            k0, k1, k2 = k - 2, k - 1, k
+            h1, h2 = t[k1] - t[k0], t[k2] - t[k1]
+            if not math.isnan(t_state[0]) and t[k1] > t_state[0]:
+                dt = t[k1] - t_state[0]
+                a, ar = math.exp(-dt / tau), math.exp(-dt / rate_tau)
+                for i in range(6):
+                    for j in range(6):
+                        Fm[i, j] = 1.0 if (i == j and i >= 3) else 0.0
+                        Q[i, j] = 0.0
+                Fm[0, 0], Fm[0, 1], Fm[0, 2] = a, dt, 0.5 * dt * dt
+                Fm[1, 1], Fm[1, 2], Fm[2, 2] = ar, dt, ar
+                q5, q4, q3 = jerk * dt**5 / 20, jerk * dt**4 / 8, jerk * dt**3 / 6
+                q3b, q2, q1 = jerk * dt**3 / 3, jerk * dt**2 / 2, jerk * dt
+                Q[0, 0], Q[0, 1], Q[0, 2] = q5, q4, q3
+                Q[1, 0], Q[1, 1], Q[1, 2] = q4, q3b, q2
+                Q[2, 0], Q[2, 1], Q[2, 2] = q3, q2, q1
+                for i in range(3, 6):
+                    Q[i, i] = offset_rw * dt
+                for c in range(5):
+                    x0, x1, x2 = x[c, 0], x[c, 1], x[c, 2]
+                    x[c, 0] = min(max(a * x0 + dt * x1 + 0.5 * dt * dt * x2, -max_share), max_share)
+                    x[c, 1] = ar * x1 + dt * x2
+                    x[c, 2] = ar * x2
+                    for i in range(6):  # T6 = F P
+                        for j in range(6):
+                            s = 0.0
+                            for m in range(6):
+                                s += Fm[i, m] * P[c, m, j]
+                            T6[i, j] = s
+                    for i in range(6):  # P = T6 F^T + Q
+                        for j in range(6):
+                            s = 0.0
+                            for m in range(6):
+                                s += T6[i, m] * Fm[j, m]
+                            P[c, i, j] = s + Q[i, j]
+            t_state[0] = t[k1]
+            if h1 <= max_dt and h2 <= max_dt:
+                w = 2.0 / (h1 + h2)
+                g0 = -h2 * h2 / (h1 * h2 * (h1 + h2))  # first-difference weights
+                g2 = h1 * h1 / (h1 * h2 * (h1 + h2))
+                g1 = -g0 - g2
+                s0, s2 = w / h1, w / h2  # second-difference weights
+                s1 = -s0 - s2
+                for c in range(5):
+                    if not (ok[k0, c] and ok[k1, c] and ok[k2, c]):
+                        x[c, 1] = 0.0
+                        x[c, 2] = 0.0
+                        continue
+                    for i in range(3):
+                        for j in range(3):
+                            m0, m1, m2 = M[k0, c, i, j], M[k1, c, i, j], M[k2, c, i, j]
+                            Md[0, i, j] = m1
+                            Md[1, i, j] = g0 * m0 + g1 * m1 + g2 * m2
+                            Md[2, i, j] = s0 * m0 + s1 * m1 + s2 * m2
+                    uu = u[k1, c]
+                    u1 = g0 * u[k0, c] + g1 * uu + g2 * u[k2, c]
+                    u2 = s0 * u[k0, c] + s1 * uu + s2 * u[k2, c]
+                    t0c = th0[k1, c]
+                    t01 = g0 * th0[k0, c] + g1 * t0c + g2 * th0[k2, c]
+                    t02 = s0 * th0[k0, c] + s1 * t0c + s2 * th0[k2, c]
+                    # only while the chain moves: a still one cannot tell a split from an offset
+                    n0, n1 = 0.0, 0.0
+                    for i in range(3):
+                        for j in range(3):
+                            n0 += Md[0, i, j] * Md[0, i, j]
+                            n1 += Md[1, i, j] * Md[1, i, j]
+                    if not (math.sqrt(n1) / math.sqrt(n0) + abs(t01) > min_rate):
+                        x[c, 1] = 0.0
+                        x[c, 2] = 0.0
+                        continue
+                    m, m1d, m2d = x[c, 0], x[c, 1], x[c, 2]
+                    th = t0c + m * uu
+                    td1 = t01 + m1d * uu + m * u1
+                    td2 = t02 + m2d * uu + 2.0 * m1d * u1 + m * u2
+                    cs, sn = math.cos(th), math.sin(th)
+                    vs[0, 0], vs[0, 1], vs[0, 2] = cs, 0.0, -sn
+                    vs[1, 0], vs[1, 1], vs[1, 2] = -sn, 0.0, -cs
+                    for d in range(3):
+                        for q in range(2):
+                            for i in range(3):
+                                MV[d, q, i] = (Md[d, i, 0] * vs[q, 0] + Md[d, i, 1] * vs[q, 1]
+                                               + Md[d, i, 2] * vs[q, 2])  # fmt: skip
+                    tt = td1 * td1
+                    for i in range(3):
+                        A2 = s0 * A[k0, c, i] + s1 * A[k1, c, i] + s2 * A[k2, c, i]
+                        h[i] = A2 + MV[2, 0, i] + 2.0 * MV[1, 1, i] * td1 + x[c, 3 + i]
+                        h[i] += -MV[0, 0, i] * tt + MV[0, 1, i] * td2
+                        # derivatives in th, th', th''; then in m, m', m'' (chain rule)
+                        d0 = MV[2, 1, i] - 2.0 * MV[1, 0, i] * td1 - MV[0, 1, i] * tt
+                        d0 -= MV[0, 0, i] * td2
+                        dd1 = 2.0 * MV[1, 1, i] - 2.0 * MV[0, 0, i] * td1
+                        dd2 = MV[0, 1, i]
+                        H[i, 0] = d0 * uu + dd1 * u1 + dd2 * u2
+                        H[i, 1] = dd1 * uu + 2.0 * dd2 * u1
+                        H[i, 2] = dd2 * uu
+                        for j in range(3, 6):
+                            H[i, j] = 1.0 if j - 3 == i else 0.0
+                        nu[i] = y[k1, c, i] - h[i]
+                    for i in range(6):
+                        for j in range(3):
+                            s = 0.0
+                            for q in range(6):
+                                s += P[c, i, q] * H[j, q]
+                            PHt[i, j] = s
+                    for i in range(3):
+                        for j in range(3):
+                            s = 0.0
+                            for q in range(6):
+                                s += H[i, q] * PHt[q, j]
+                            S[i, j] = s + (r2 if i == j else 0.0)
+                    _inv3(S, Si)
+                    for i in range(6):
+                        for j in range(3):
+                            K[i, j] = (
+                                PHt[i, 0] * Si[0, j] + PHt[i, 1] * Si[1, j] + PHt[i, 2] * Si[2, j]
+                            )
+                    for i in range(6):
+                        x[c, i] += K[i, 0] * nu[0] + K[i, 1] * nu[1] + K[i, 2] * nu[2]
+                    for i in range(6):
+                        for j in range(6):
+                            KH[i, j] = K[i, 0] * H[0, j] + K[i, 1] * H[1, j] + K[i, 2] * H[2, j]
+                    for i in range(6):
+                        for j in range(6):
+                            s = 0.0
+                            for q in range(6):
+                                s += KH[i, q] * P[c, q, j]
+                            Pn[i, j] = P[c, i, j] - s
+                    for i in range(6):
+                        for j in range(6):
+                            P[c, i, j] = Pn[i, j]
+                    # m within max_share and what leaves both flexions inside their limits
+                    lo, hi = -max_share, max_share
+                    if abs(uu) > 1e-3:
+                        e_lo = max(lims[0, c], uu - lims[3, c]) - t0c
+                        e_hi = min(lims[1, c], uu - lims[2, c]) - t0c
+                        a_, b_ = e_lo / uu, e_hi / uu
+                        lo, hi = max(min(a_, b_), lo), min(max(a_, b_), hi)
+                    x[c, 0] = min(max(x[c, 0], lo), hi)
+        for c in range(5):
+            out[k - first, c] = th0[k, c] + x[c, 0] * u[k, c]  # (NaN rows: masked by the solve)
+
+
 class SplitFilter:
-    """Per-chain EKF of the first flexion's deviation from the prior (module docstring).
+    """Per-chain EKF of the MCP share's deviation from the prior (module docstring).
     Settings come from `oolglove.solver.split.SplitParams` (``method="filter"``)."""
 
     def __init__(self, setup: ChainSetup, kin, r_sensor: np.ndarray, p_hand_sensor: np.ndarray,
@@ -55,83 +250,21 @@ class SplitFilter:
         self._r = np.asarray(r_sensor, float)  # (5, 3) m, bone frame
         self._base_p0 = np.asarray(kin.base, float) - np.asarray(p_hand_sensor, float)
         lo, hi = JOINT_LOWER.reshape(5, 4), JOINT_UPPER.reshape(5, 4)
-        self._lims = (lo[:, 0], hi[:, 0], lo[:, 2], hi[:, 2])
+        self._lims = np.ascontiguousarray(np.stack([lo[:, 0], hi[:, 0], lo[:, 2], hi[:, 2]]))
+        p = params
+        self._prm = np.array([p.jerk, p.tau, p.rate_tau, p.offset_rw, p.accel_sd, p.min_rate,
+                              p.max_dt, p.max_share_change], float)  # fmt: skip
         self.reset()
 
     def reset(self) -> None:
         self.x = np.zeros((5, 6))
         self.P = np.broadcast_to(np.diag([0.05, 1.0, 10.0, 1.0, 1.0, 1.0]), (5, 6, 6)).copy()
-        self._hist: list = []  # the last two frames: (t, A (5,3), M (5,3,3), th0 (5,), y (5,3), ok)
-        self._t_state: float | None = None  # time of the state (the centre of its last update)
+        self._hist = None  # the last two frames: (t, A, M, th0, y, u, ok), each with 2 rows
+        self._t_state = np.array([np.nan])  # time of the state (the centre of its last update)
 
-    def _predict(self, dt: float) -> None:
-        p = self.params
-        a, ar = 1.0 - dt / p.tau, 1.0 - dt / p.rate_tau
-        F = np.eye(6)
-        F[:3, :3] = [[a, dt, 0.5 * dt * dt], [0.0, ar, dt], [0.0, 0.0, ar]]
-        Q = np.zeros((6, 6))
-        Q[:3, :3] = p.jerk * np.array([[dt**5 / 20, dt**4 / 8, dt**3 / 6],
-                                        [dt**4 / 8, dt**3 / 3, dt**2 / 2],
-                                        [dt**3 / 6, dt**2 / 2, dt]])  # fmt: skip
-        Q[3:, 3:] = p.offset_rw * dt * np.eye(3)
-        self.x = self.x @ F.T
-        self.P = F @ self.P @ F.T + Q
-
-    def _update(self, F0, F1, F2, ok: np.ndarray) -> None:
-        """EKF update with the measurement centred on frame F1 (F0, F1, F2 consecutive)."""
-        t0, t1, t2 = F0[0], F1[0], F2[0]
-        h1, h2 = t1 - t0, t2 - t1
-        w = 2.0 / (h1 + h2)
-
-        def d1(a, b, c):
-            return (h1 * h1 * (c - b) + h2 * h2 * (b - a)) / (h1 * h2 * (h1 + h2))
-
-        def d2(a, b, c):
-            return w * ((c - b) / h2 - (b - a) / h1)
-
-        A2 = d2(F0[1], F1[1], F2[1])
-        M, M1, M2 = F1[2], d1(F0[2], F1[2], F2[2]), d2(F0[2], F1[2], F2[2])
-        th0, th01, th02 = F1[3], d1(F0[3], F1[3], F2[3]), d2(F0[3], F1[3], F2[3])
-        x = self.x
-        th, t1d, t2d = th0 + x[:, 0], th01 + x[:, 1], th02 + x[:, 2]
-        c, s = np.cos(th), np.sin(th)
-        v = np.stack([c, np.zeros_like(c), -s], -1)  # (5, 3)
-        vt = np.stack([-s, np.zeros_like(c), -c], -1)
-        Mv, Mvt = (M @ v[..., None])[..., 0], (M @ vt[..., None])[..., 0]
-        M1v, M1vt = (M1 @ v[..., None])[..., 0], (M1 @ vt[..., None])[..., 0]
-        M2v, M2vt = (M2 @ v[..., None])[..., 0], (M2 @ vt[..., None])[..., 0]
-        tt = (t1d * t1d)[:, None]
-        h = A2 + M2v + 2.0 * M1vt * t1d[:, None] + (-Mv * tt + Mvt * t2d[:, None]) + x[:, 3:]
-        H = np.zeros((5, 3, 6))
-        H[:, :, 0] = M2vt - 2.0 * M1v * t1d[:, None] - Mvt * tt - Mv * t2d[:, None]
-        H[:, :, 1] = 2.0 * M1vt - 2.0 * Mv * t1d[:, None]
-        H[:, :, 2] = Mvt
-        H[:, :, 3:] = np.eye(3)
-        # only while the chain moves: a still one cannot tell a split from an offset
-        rate = np.sqrt((M1 * M1).sum((-1, -2))) / np.sqrt((M * M).sum((-1, -2))) + np.abs(th01)
-        ok = ok & (rate > self.params.min_rate)
-        P = self.P
-        PHt = P @ np.swapaxes(H, 1, 2)  # (5, 6, 3)
-        S = H @ PHt + self.params.accel_sd**2 * np.eye(3)
-        K = PHt @ np.linalg.inv(S)  # (5, 6, 3)
-        innov = F1[4] - h
-        dx = (K @ innov[..., None])[..., 0]
-        Pn = P - K @ H @ P
-        keep = ok[:, None]
-        held = x.copy()
-        held[:, 1:3] = 0.0  # not updated: the deviation holds (and leaks), its rates stop
-        self.x = np.where(keep, x + dx, held)
-        self.P = np.where(keep[..., None], Pn, P)
-        # keep the first flexion within what leaves both flexions inside their limits
-        lo1, hi1, lo2, hi2 = self._lims
-        u = F1[5]
-        e_lo = np.maximum(lo1, u - hi2) - th0
-        e_hi = np.minimum(hi1, u - lo2) - th0
-        e = np.minimum(np.maximum(self.x[:, 0], e_lo), e_hi)
-        self.x[:, 0] = np.where(ok, e, self.x[:, 0])
-
-    def run(self, t, R_WH, R_rel, sa, beta, f_W, valid, th0) -> np.ndarray:
-        """First flexions (n, 5) rad for n new frames (arguments as `SplitEstimator.run`)."""
+    def frames(self, t, R_WH, R_rel, sa, beta, f_W, valid, th0) -> tuple:
+        """The per-frame inputs of the recursion for n frames (arguments as `run`):
+        (t, A (n,5,3), M (n,5,3,3), th0, y (n,5,3), u (n,5), ok (n,5))."""
         n = t.shape[0]
         cs, sn = np.cos(sa), np.sin(sa)
         Rz = np.zeros((n, 5, 3, 3))
@@ -143,20 +276,20 @@ class SplitFilter:
         y = f_W[:, 1:] - f_W[:, :1]
         u = beta / self.setup.cumulative
         ok = np.asarray(valid, bool) & np.isfinite(y).all(-1) & np.isfinite(A).all(-1)
+        ok &= np.isfinite(M).all((-1, -2)) & np.isfinite(u) & np.isfinite(th0)
+        return (np.asarray(t, float), A, M, np.asarray(th0, float), y, u, ok)
+
+    def run(self, t, R_WH, R_rel, sa, beta, f_W, valid, th0) -> np.ndarray:
+        """First flexions (n, 5) rad for n new frames (arguments as `SplitEstimator.run`)."""
+        new = self.frames(t, R_WH, R_rel, sa, beta, f_W, valid, th0)
+        n = new[0].shape[0]
+        if self._hist is None:
+            cat, first = new, 0
+        else:
+            cat = tuple(np.concatenate([h, a]) for h, a in zip(self._hist, new, strict=True))
+            first = self._hist[0].shape[0]
+        cat = tuple(np.ascontiguousarray(a) for a in cat)
         out = np.empty((n, 5))
-        max_dt = self.params.max_dt
-        for k in range(n):
-            frame = (float(t[k]), A[k], M[k], th0[k], y[k], u[k], ok[k])
-            self._hist.append(frame)
-            if len(self._hist) > 3:
-                self._hist.pop(0)
-            if len(self._hist) == 3:
-                F0, F1, F2 = self._hist
-                gap = (F1[0] - F0[0] > max_dt) or (F2[0] - F1[0] > max_dt)
-                if self._t_state is not None and F1[0] > self._t_state:
-                    self._predict(F1[0] - self._t_state)
-                self._t_state = F1[0]
-                if not gap:
-                    self._update(F0, F1, F2, F0[6] & F1[6] & F2[6])
-            out[k] = th0[k] + self.x[:, 0]  # (NaN rows: masked by the solve)
+        _filter_frames(*cat, first, self.x, self.P, self._t_state, self._prm, self._lims, out)
+        self._hist = tuple(a[-2:].copy() for a in cat)
         return out
