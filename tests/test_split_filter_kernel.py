@@ -5,6 +5,7 @@ against a plain-numpy reference of the same model, on the inputs a tracker sessi
 from __future__ import annotations
 
 import itertools
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -26,10 +27,28 @@ class NumpyReference:
     def __init__(self, filt: sf.SplitFilter) -> None:
         self.p = filt.params
         self.lims = filt._lims
+        self.l0, self.r, self.base_p0 = filt._geo[:, 0], filt._geo[:, 1:4], filt._geo[:, 4:7]
+        self.cumulative = filt.setup.cumulative
         self.x = np.zeros((5, 6))
         self.P = np.broadcast_to(np.diag([0.05, 1.0, 10.0, 1.0, 1.0, 1.0]), (5, 6, 6)).copy()
         self.hist: list = []
         self.t_state = None
+
+    def frames(self, t, R_WH, R_rel, sa, beta, f_W, valid, th0) -> tuple:
+        """The recursion's per-frame inputs (t, A, M, th0, y, u, ok) of n frames."""
+        n = t.shape[0]
+        cs, sn = np.cos(sa), np.sin(sa)
+        Rz = np.zeros((n, 5, 3, 3))
+        Rz[..., 0, 0], Rz[..., 0, 1], Rz[..., 1, 0], Rz[..., 1, 1] = cs, -sn, sn, cs
+        Rz[..., 2, 2] = 1.0
+        M = self.l0[None, :, None, None] * (R_WH[:, None] @ Rz)  # (n, 5, 3, 3)
+        A_H = (R_rel @ self.r[:, :, None])[..., 0] + self.base_p0  # (n, 5, 3)
+        A = A_H @ np.swapaxes(R_WH, -1, -2)  # rows: R_WH A_H
+        y = f_W[:, 1:] - f_W[:, :1]
+        u = beta / self.cumulative
+        ok = np.asarray(valid, bool) & np.isfinite(y).all(-1) & np.isfinite(A).all(-1)
+        ok &= np.isfinite(M).all((-1, -2)) & np.isfinite(u) & np.isfinite(th0)
+        return t, A, M, th0, y, u, ok
 
     def predict(self, dt: float) -> None:
         p = self.p
@@ -102,8 +121,8 @@ class NumpyReference:
             m = np.minimum(np.maximum(self.x[:, 0], lo), hi)
             self.x[:, 0] = np.where(ok, m, self.x[:, 0])
 
-    def run(self, frames) -> np.ndarray:
-        t, A, M, th0, y, u, ok = frames
+    def run(self, *args) -> np.ndarray:
+        t, A, M, th0, y, u, ok = self.frames(*args)
         out = np.empty((t.shape[0], 5))
         for k in range(t.shape[0]):
             self.hist = [*self.hist[-2:], (t[k], A[k], M[k], th0[k], y[k], u[k], ok[k])]
@@ -148,22 +167,18 @@ def recorded_inputs():
 
 
 def _fresh(filt):
-    return sf.SplitFilter(filt.setup, _Kin(filt), filt._r, filt._base_p0 * 0.0, filt.params)
-
-
-class _Kin:
-    """The kinematics a filter was built with (first bone lengths, bases: base_p0 + 0)."""
-
-    def __init__(self, filt):
-        self.lengths = np.stack([filt._l0] * 4, 1)
-        self.base = filt._base_p0
+    """A new filter with the same setup as ``filt``."""
+    geo = filt._geo
+    kin = SimpleNamespace(lengths=np.repeat(geo[:, :1], 4, 1), base=geo[:, 4:7])
+    return sf.SplitFilter(filt.setup, kin, geo[:, 1:4], np.zeros(3), filt.params)
 
 
 def test_compiled_loop_equals_the_numpy_reference(recorded_inputs):
     filt, args = recorded_inputs
-    frames = filt.frames(*args)
-    assert not frames[6].all() and frames[6].any()  # the missing module is in there
-    ref = NumpyReference(filt).run(frames)
+    ref_filter = NumpyReference(filt)
+    ok = ref_filter.frames(*args)[6]
+    assert not ok.all() and ok.any()  # the missing module is in there
+    ref = ref_filter.run(*args)
     out = _fresh(filt).run(*args)
     fin = np.isfinite(ref)
     assert np.array_equal(fin, np.isfinite(out))
@@ -184,7 +199,7 @@ def test_chunks_equal_one_batch(recorded_inputs):
 
 def test_share_and_limits_hold(recorded_inputs):
     filt, args = recorded_inputs
-    _, _, _, th0, _, u, ok = filt.frames(*args)
+    _, _, _, th0, _, u, ok = NumpyReference(filt).frames(*args)
     out = _fresh(filt).run(*args)
     m = (out - th0)[ok] / np.where(np.abs(u[ok]) > 1e-9, u[ok], 1.0)
     assert np.all(np.abs(m) <= PARAMS.max_share_change + 1e-12)

@@ -55,6 +55,9 @@ from oolglove._jit import njit
 from oolglove.hand.limits import JOINT_LOWER, JOINT_UPPER
 from oolglove.solver.chains import ChainSetup
 
+#: Columns of a frame's record per chain (`_filter_frames`' ``hist``).
+_T, _A, _M, _TH0, _Y, _U, _OK, _NCOL = 0, 1, 4, 13, 14, 17, 18, 19
+
 
 @njit
 def _inv3(S, out):
@@ -70,13 +73,42 @@ def _inv3(S, out):
 
 
 @njit
-def _filter_frames(t, A, M, th0, y, u, ok, first, x, P, t_state, prm, lims, out):
-    """Step the filter over frames ``first..N-1`` of (t (N,), A (N,5,3), M (N,5,3,3),
-    th0 (N,5), y (N,5,3), u (N,5), ok (N,5) bool): rows before ``first`` are the frames seen
-    before (at most two). x (5, 6), P (5, 6, 6) and t_state (1,) (NaN: none yet) are
-    updated in place; out (N - first, 5) receives the first flexions. prm: jerk, tau,
-    rate_tau, offset_rw, accel_sd, min_rate, max_dt, max_share; lims (4, 5): lo1, hi1,
-    lo2, hi2."""
+def _record(j, t, R_WH, R_rel, sa, beta, f_W, valid, th0, geo, rec):
+    """Frame j's record per chain into rec (5, _NCOL): t, A = R_WH (R_rel r + base - p0),
+    M = L0 R_WH Rz(sa) (row-major), th0, y = f_W chain - f_W hand, u = beta / cumulative,
+    ok (valid and everything finite)."""
+    for c in range(5):
+        l0 = geo[c, 0]
+        cs, sn = math.cos(sa[j, c]), math.sin(sa[j, c])
+        ah = [geo[c, 4 + i] + R_rel[j, c, i, 0] * geo[c, 1] + R_rel[j, c, i, 1] * geo[c, 2]
+              + R_rel[j, c, i, 2] * geo[c, 3] for i in range(3)]  # fmt: skip
+        rec[c, _T] = t[j]
+        for i in range(3):
+            rec[c, _A + i] = R_WH[j, i, 0] * ah[0] + R_WH[j, i, 1] * ah[1] + R_WH[j, i, 2] * ah[2]
+            rec[c, _Y + i] = f_W[j, c + 1, i] - f_W[j, 0, i]
+            rec[c, _M + 3 * i] = l0 * (R_WH[j, i, 0] * cs + R_WH[j, i, 1] * sn)
+            rec[c, _M + 3 * i + 1] = l0 * (R_WH[j, i, 1] * cs - R_WH[j, i, 0] * sn)
+            rec[c, _M + 3 * i + 2] = l0 * R_WH[j, i, 2]
+        rec[c, _TH0] = th0[j, c]
+        rec[c, _U] = beta[j, c] / geo[c, 7]
+        fin = True
+        for q in range(_OK):
+            if not math.isfinite(rec[c, q]):
+                fin = False
+        rec[c, _OK] = 1.0 if (fin and valid[j, c]) else 0.0
+
+
+@njit
+def _filter_frames(t, R_WH, R_rel, sa, beta, f_W, valid, th0, geo, hist, n_hist, x, P,
+                   t_state, prm, lims, out):  # fmt: skip
+    """Step the filter over n new frames: t (n,), R_WH (n,3,3), R_rel (n,5,3,3), sa, beta
+    (n,5), f_W (n,6,3), valid (n,5) bool, th0 (n,5) (`SplitFilter.run`'s arguments).
+    geo (5, 8): per chain the first bone's length, the sensor's position on its bone (3),
+    the chain base minus the hand sensor in H (3) and ``cumulative``. hist (3, 5, _NCOL):
+    the records (`_record`) of the last frames, the newest last, n_hist (1,) how many of
+    them are set; x (5, 6), P (5, 6, 6), t_state (1,) (NaN: none yet) are updated in place;
+    out (n, 5) receives the first flexions. prm: jerk, tau, rate_tau, offset_rw, accel_sd,
+    min_rate, max_dt, max_share; lims (4, 5): lo1, hi1, lo2, hi2."""
     jerk, tau, rate_tau, offset_rw = prm[0], prm[1], prm[2], prm[3]
     r2, min_rate, max_dt, max_share = prm[4] * prm[4], prm[5], prm[6], prm[7]
     Fm = np.zeros((6, 6))
@@ -94,17 +126,22 @@ def _filter_frames(t, A, M, th0, y, u, ok, first, x, P, t_state, prm, lims, out)
     MV = np.zeros((3, 2, 3))  # (M, M', M'') @ (v, vt)
     h = np.zeros(3)
     nu = np.zeros(3)
-    for k in range(first, t.shape[0]):
-        if k >= 2:
-            k0, k1, k2 = k - 2, k - 1, k
-            h1, h2 = t[k1] - t[k0], t[k2] - t[k1]
-            if not math.isnan(t_state[0]) and t[k1] > t_state[0]:
-                dt = t[k1] - t_state[0]
+    for j in range(t.shape[0]):
+        hist[0] = hist[1]
+        hist[1] = hist[2]
+        _record(j, t, R_WH, R_rel, sa, beta, f_W, valid, th0, geo, hist[2])
+        n_hist[0] = min(n_hist[0] + 1, 3)
+        if n_hist[0] == 3:
+            F0, F1, F2 = hist[0], hist[1], hist[2]
+            t0, t1, t2 = F0[0, _T], F1[0, _T], F2[0, _T]
+            h1, h2 = t1 - t0, t2 - t1
+            if not math.isnan(t_state[0]) and t1 > t_state[0]:
+                dt = t1 - t_state[0]
                 a, ar = math.exp(-dt / tau), math.exp(-dt / rate_tau)
                 for i in range(6):
-                    for j in range(6):
-                        Fm[i, j] = 1.0 if (i == j and i >= 3) else 0.0
-                        Q[i, j] = 0.0
+                    for q in range(6):
+                        Fm[i, q] = 1.0 if (i == q and i >= 3) else 0.0
+                        Q[i, q] = 0.0
                 Fm[0, 0], Fm[0, 1], Fm[0, 2] = a, dt, 0.5 * dt * dt
                 Fm[1, 1], Fm[1, 2], Fm[2, 2] = ar, dt, ar
                 q5, q4, q3 = jerk * dt**5 / 20, jerk * dt**4 / 8, jerk * dt**3 / 6
@@ -116,22 +153,23 @@ def _filter_frames(t, A, M, th0, y, u, ok, first, x, P, t_state, prm, lims, out)
                     Q[i, i] = offset_rw * dt
                 for c in range(5):
                     x0, x1, x2 = x[c, 0], x[c, 1], x[c, 2]
-                    x[c, 0] = min(max(a * x0 + dt * x1 + 0.5 * dt * dt * x2, -max_share), max_share)
+                    m0 = a * x0 + dt * x1 + 0.5 * dt * dt * x2
+                    x[c, 0] = min(max(m0, -max_share), max_share)
                     x[c, 1] = ar * x1 + dt * x2
                     x[c, 2] = ar * x2
                     for i in range(6):  # T6 = F P
-                        for j in range(6):
+                        for q in range(6):
                             s = 0.0
                             for m in range(6):
-                                s += Fm[i, m] * P[c, m, j]
-                            T6[i, j] = s
+                                s += Fm[i, m] * P[c, m, q]
+                            T6[i, q] = s
                     for i in range(6):  # P = T6 F^T + Q
-                        for j in range(6):
+                        for q in range(6):
                             s = 0.0
                             for m in range(6):
-                                s += T6[i, m] * Fm[j, m]
-                            P[c, i, j] = s + Q[i, j]
-            t_state[0] = t[k1]
+                                s += T6[i, m] * Fm[q, m]
+                            P[c, i, q] = s + Q[i, q]
+            t_state[0] = t1
             if h1 <= max_dt and h2 <= max_dt:
                 w = 2.0 / (h1 + h2)
                 g0 = -h2 * h2 / (h1 * h2 * (h1 + h2))  # first-difference weights
@@ -140,28 +178,27 @@ def _filter_frames(t, A, M, th0, y, u, ok, first, x, P, t_state, prm, lims, out)
                 s0, s2 = w / h1, w / h2  # second-difference weights
                 s1 = -s0 - s2
                 for c in range(5):
-                    if not (ok[k0, c] and ok[k1, c] and ok[k2, c]):
+                    if F0[c, _OK] == 0.0 or F1[c, _OK] == 0.0 or F2[c, _OK] == 0.0:
                         x[c, 1] = 0.0
                         x[c, 2] = 0.0
                         continue
-                    for i in range(3):
-                        for j in range(3):
-                            m0, m1, m2 = M[k0, c, i, j], M[k1, c, i, j], M[k2, c, i, j]
-                            Md[0, i, j] = m1
-                            Md[1, i, j] = g0 * m0 + g1 * m1 + g2 * m2
-                            Md[2, i, j] = s0 * m0 + s1 * m1 + s2 * m2
-                    uu = u[k1, c]
-                    u1 = g0 * u[k0, c] + g1 * uu + g2 * u[k2, c]
-                    u2 = s0 * u[k0, c] + s1 * uu + s2 * u[k2, c]
-                    t0c = th0[k1, c]
-                    t01 = g0 * th0[k0, c] + g1 * t0c + g2 * th0[k2, c]
-                    t02 = s0 * th0[k0, c] + s1 * t0c + s2 * th0[k2, c]
-                    # only while the chain moves: a still one cannot tell a split from an offset
                     n0, n1 = 0.0, 0.0
                     for i in range(3):
-                        for j in range(3):
-                            n0 += Md[0, i, j] * Md[0, i, j]
-                            n1 += Md[1, i, j] * Md[1, i, j]
+                        for q in range(3):
+                            col = _M + 3 * i + q
+                            mm0, mm1, mm2 = F0[c, col], F1[c, col], F2[c, col]
+                            Md[0, i, q] = mm1
+                            Md[1, i, q] = g0 * mm0 + g1 * mm1 + g2 * mm2
+                            Md[2, i, q] = s0 * mm0 + s1 * mm1 + s2 * mm2
+                            n0 += mm1 * mm1
+                            n1 += Md[1, i, q] * Md[1, i, q]
+                    uu = F1[c, _U]
+                    u1 = g0 * F0[c, _U] + g1 * uu + g2 * F2[c, _U]
+                    u2 = s0 * F0[c, _U] + s1 * uu + s2 * F2[c, _U]
+                    t0c = F1[c, _TH0]
+                    t01 = g0 * F0[c, _TH0] + g1 * t0c + g2 * F2[c, _TH0]
+                    t02 = s0 * F0[c, _TH0] + s1 * t0c + s2 * F2[c, _TH0]
+                    # only while the chain moves: a still one cannot tell a split from an offset
                     if not (math.sqrt(n1) / math.sqrt(n0) + abs(t01) > min_rate):
                         x[c, 1] = 0.0
                         x[c, 2] = 0.0
@@ -180,7 +217,7 @@ def _filter_frames(t, A, M, th0, y, u, ok, first, x, P, t_state, prm, lims, out)
                                                + Md[d, i, 2] * vs[q, 2])  # fmt: skip
                     tt = td1 * td1
                     for i in range(3):
-                        A2 = s0 * A[k0, c, i] + s1 * A[k1, c, i] + s2 * A[k2, c, i]
+                        A2 = s0 * F0[c, _A + i] + s1 * F1[c, _A + i] + s2 * F2[c, _A + i]
                         h[i] = A2 + MV[2, 0, i] + 2.0 * MV[1, 1, i] * td1 + x[c, 3 + i]
                         h[i] += -MV[0, 0, i] * tt + MV[0, 1, i] * td2
                         # derivatives in th, th', th''; then in m, m', m'' (chain rule)
@@ -191,41 +228,40 @@ def _filter_frames(t, A, M, th0, y, u, ok, first, x, P, t_state, prm, lims, out)
                         H[i, 0] = d0 * uu + dd1 * u1 + dd2 * u2
                         H[i, 1] = dd1 * uu + 2.0 * dd2 * u1
                         H[i, 2] = dd2 * uu
-                        for j in range(3, 6):
-                            H[i, j] = 1.0 if j - 3 == i else 0.0
-                        nu[i] = y[k1, c, i] - h[i]
+                        for q in range(3, 6):
+                            H[i, q] = 1.0 if q - 3 == i else 0.0
+                        nu[i] = F1[c, _Y + i] - h[i]
                     for i in range(6):
-                        for j in range(3):
+                        for q in range(3):
                             s = 0.0
-                            for q in range(6):
-                                s += P[c, i, q] * H[j, q]
-                            PHt[i, j] = s
+                            for m in range(6):
+                                s += P[c, i, m] * H[q, m]
+                            PHt[i, q] = s
                     for i in range(3):
-                        for j in range(3):
+                        for q in range(3):
                             s = 0.0
-                            for q in range(6):
-                                s += H[i, q] * PHt[q, j]
-                            S[i, j] = s + (r2 if i == j else 0.0)
+                            for m in range(6):
+                                s += H[i, m] * PHt[m, q]
+                            S[i, q] = s + (r2 if i == q else 0.0)
                     _inv3(S, Si)
                     for i in range(6):
-                        for j in range(3):
-                            K[i, j] = (
-                                PHt[i, 0] * Si[0, j] + PHt[i, 1] * Si[1, j] + PHt[i, 2] * Si[2, j]
-                            )
+                        for q in range(3):
+                            K[i, q] = PHt[i, 0] * Si[0, q] + PHt[i, 1] * Si[1, q]
+                            K[i, q] += PHt[i, 2] * Si[2, q]
                     for i in range(6):
                         x[c, i] += K[i, 0] * nu[0] + K[i, 1] * nu[1] + K[i, 2] * nu[2]
                     for i in range(6):
-                        for j in range(6):
-                            KH[i, j] = K[i, 0] * H[0, j] + K[i, 1] * H[1, j] + K[i, 2] * H[2, j]
+                        for q in range(6):
+                            KH[i, q] = K[i, 0] * H[0, q] + K[i, 1] * H[1, q] + K[i, 2] * H[2, q]
                     for i in range(6):
-                        for j in range(6):
+                        for q in range(6):
                             s = 0.0
-                            for q in range(6):
-                                s += KH[i, q] * P[c, q, j]
-                            Pn[i, j] = P[c, i, j] - s
+                            for m in range(6):
+                                s += KH[i, m] * P[c, m, q]
+                            Pn[i, q] = P[c, i, q] - s
                     for i in range(6):
-                        for j in range(6):
-                            P[c, i, j] = Pn[i, j]
+                        for q in range(6):
+                            P[c, i, q] = Pn[i, q]
                     # m within max_share and what leaves both flexions inside their limits
                     lo, hi = -max_share, max_share
                     if abs(uu) > 1e-3:
@@ -234,8 +270,8 @@ def _filter_frames(t, A, M, th0, y, u, ok, first, x, P, t_state, prm, lims, out)
                         a_, b_ = e_lo / uu, e_hi / uu
                         lo, hi = max(min(a_, b_), lo), min(max(a_, b_), hi)
                     x[c, 0] = min(max(x[c, 0], lo), hi)
-        for c in range(5):
-            out[k - first, c] = th0[k, c] + x[c, 0] * u[k, c]  # (NaN rows: masked by the solve)
+        for c in range(5):  # (NaN rows: masked by the solve)
+            out[j, c] = th0[j, c] + x[c, 0] * beta[j, c] / geo[c, 7]
 
 
 class SplitFilter:
@@ -246,9 +282,11 @@ class SplitFilter:
                  params) -> None:  # fmt: skip
         self.setup = setup
         self.params = params
-        self._l0 = np.asarray(kin.lengths[:, 0], float)  # (5,) first bone, m
-        self._r = np.asarray(r_sensor, float)  # (5, 3) m, bone frame
-        self._base_p0 = np.asarray(kin.base, float) - np.asarray(p_hand_sensor, float)
+        base_p0 = np.asarray(kin.base, float) - np.asarray(p_hand_sensor, float)
+        self._geo = np.ascontiguousarray(np.column_stack([
+            np.asarray(kin.lengths, float)[:, 0], np.asarray(r_sensor, float), base_p0,
+            np.broadcast_to(np.asarray(setup.cumulative, float), (5,)),
+        ]))  # fmt: skip
         lo, hi = JOINT_LOWER.reshape(5, 4), JOINT_UPPER.reshape(5, 4)
         self._lims = np.ascontiguousarray(np.stack([lo[:, 0], hi[:, 0], lo[:, 2], hi[:, 2]]))
         p = params
@@ -259,37 +297,16 @@ class SplitFilter:
     def reset(self) -> None:
         self.x = np.zeros((5, 6))
         self.P = np.broadcast_to(np.diag([0.05, 1.0, 10.0, 1.0, 1.0, 1.0]), (5, 6, 6)).copy()
-        self._hist = None  # the last two frames: (t, A, M, th0, y, u, ok), each with 2 rows
+        self._hist = np.zeros((3, 5, _NCOL))  # the records of the last three frames
+        self._n_hist = np.zeros(1, np.int64)
         self._t_state = np.array([np.nan])  # time of the state (the centre of its last update)
-
-    def frames(self, t, R_WH, R_rel, sa, beta, f_W, valid, th0) -> tuple:
-        """The per-frame inputs of the recursion for n frames (arguments as `run`):
-        (t, A (n,5,3), M (n,5,3,3), th0, y (n,5,3), u (n,5), ok (n,5))."""
-        n = t.shape[0]
-        cs, sn = np.cos(sa), np.sin(sa)
-        Rz = np.zeros((n, 5, 3, 3))
-        Rz[..., 0, 0], Rz[..., 0, 1], Rz[..., 1, 0], Rz[..., 1, 1] = cs, -sn, sn, cs
-        Rz[..., 2, 2] = 1.0
-        M = self._l0[None, :, None, None] * (R_WH[:, None] @ Rz)  # (n, 5, 3, 3)
-        A_H = (R_rel @ self._r[:, :, None])[..., 0] + self._base_p0  # (n, 5, 3)
-        A = A_H @ np.swapaxes(R_WH, -1, -2)  # rows: R_WH A_H
-        y = f_W[:, 1:] - f_W[:, :1]
-        u = beta / self.setup.cumulative
-        ok = np.asarray(valid, bool) & np.isfinite(y).all(-1) & np.isfinite(A).all(-1)
-        ok &= np.isfinite(M).all((-1, -2)) & np.isfinite(u) & np.isfinite(th0)
-        return (np.asarray(t, float), A, M, np.asarray(th0, float), y, u, ok)
 
     def run(self, t, R_WH, R_rel, sa, beta, f_W, valid, th0) -> np.ndarray:
         """First flexions (n, 5) rad for n new frames (arguments as `SplitEstimator.run`)."""
-        new = self.frames(t, R_WH, R_rel, sa, beta, f_W, valid, th0)
-        n = new[0].shape[0]
-        if self._hist is None:
-            cat, first = new, 0
-        else:
-            cat = tuple(np.concatenate([h, a]) for h, a in zip(self._hist, new, strict=True))
-            first = self._hist[0].shape[0]
-        cat = tuple(np.ascontiguousarray(a) for a in cat)
-        out = np.empty((n, 5))
-        _filter_frames(*cat, first, self.x, self.P, self._t_state, self._prm, self._lims, out)
-        self._hist = tuple(a[-2:].copy() for a in cat)
+        c = np.ascontiguousarray
+        out = np.empty((t.shape[0], 5))
+        _filter_frames(c(t, float), c(R_WH, float), c(R_rel, float), c(sa, float),
+                       c(beta, float), c(f_W, float), c(valid, bool), c(th0, float), self._geo,
+                       self._hist, self._n_hist, self.x, self.P, self._t_state, self._prm,
+                       self._lims, out)  # fmt: skip
         return out
