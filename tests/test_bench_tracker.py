@@ -140,3 +140,22 @@ def test_geometry_correction_keeps_the_seen_angles_and_learns_its_training_data(
     # on its own training data it is closer to the truth than the prior alone
     err = lambda a: np.sqrt(np.mean((a[:, [0, 3, 4, 7]] - q[:, [0, 3, 4, 7]]) ** 2))  # noqa: E731
     assert err(qc) < err(qp)
+
+
+def test_split_options_set_ours_and_reject_bad_fields():
+    from oolglove.solver.split import SplitParams
+
+    sp = bench.split_params("filter", "accel_sd=0.3, jerk=1e5,window=50")
+    assert sp == SplitParams(method="filter", accel_sd=0.3, jerk=1e5, window=50)
+    assert bench.split_params("window") == SplitParams()
+    trackers = bench.variants(sp)
+    assert trackers["ours"].split == sp
+    assert trackers["fixed split"] == bench.VARIANTS["fixed split"]
+    for bad, match in (("foo=1", "foo"), ("jerk", "jerk"), ("jerk=x", "jerk"),
+                       ("jerk=0", "jerk"), ("method=filter", "method")):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            bench.split_params("filter", bad)
+    # the real-motion bench's "split filter" variant takes the same settings
+    assert realmotion.split_params("filter", "tau=1", "--filter-set").tau == 1.0
+    with pytest.raises(ValueError, match="--filter-set"):
+        realmotion.split_params("filter", "bogus=1", "--filter-set")

@@ -2,6 +2,7 @@
 
     .venv/bin/python tools/bench_realmotion.py                      # the shared recordings
     .venv/bin/python tools/bench_realmotion.py A.npz B.npz --imu ideal
+    .venv/bin/python tools/bench_realmotion.py --filter-set accel_sd=0.3,jerk=1e5
 
 For each recording (``.npz``: ``keypoints`` (N, 21, 3) m, ``fs`` Hz; default
 ``../shared/data/handmotion/*.npz``) the hand model is fitted to it (`oolglove.sim.recorded`),
@@ -20,7 +21,8 @@ the flat start), against the fitted model's keypoints:
 Variants: ``tracker`` (defaults: learned coupling prior + lever-arm split), ``prior only``
 (the learned prior, no lever arm), ``fixed`` (fixed coupling MCP share 0.5, DIP = 2/3 PIP, with
 the lever arm: the tracker before the learned prior), ``split filter`` (the learned prior with
-the opt-in lever-arm filter, ``SplitParams(method="filter")``), and two oracle bounds from the true
+the opt-in lever-arm filter, ``SplitParams(method="filter")``; ``--filter-set name=value,...``
+overrides its fields), and two oracle bounds from the true
 segment orientations: ``oracle fixed`` (fixed coupling) and ``oracle split`` (true MCP/PIP split,
 the unseen third flexion from the learned prior). Cross-validated: the prior used on recording
 k is fitted on the other recordings only.
@@ -57,6 +59,23 @@ from oolglove.tracker import TrackerParams
 DEFAULT_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "handmotion"
 TIPS = list(FINGERTIP_KEYPOINTS)
 FLEX = [i for i in range(20) if i % 4 != 1]  # every flexion joint (not the abductions)
+
+
+def split_params(method: str, overrides: str = "", option: str = "--split-set") -> SplitParams:
+    """SplitParams with ``method`` and ``overrides`` ("name=value,..."; numbers). Unknown
+    names and non-numbers are ValueErrors naming them (and ``option``)."""
+    kw: dict = {"method": method}
+    fields = set(SplitParams.__dataclass_fields__) - {"method"}
+    for item in filter(None, (x.strip() for x in overrides.split(","))):
+        name, sep, value = (x.strip() for x in item.partition("="))
+        if not sep or name not in fields:
+            raise ValueError(f"{option}: expected name=value with name one of "
+                             f"{sorted(fields)}, got {item!r}")  # fmt: skip
+        try:
+            kw[name] = int(value) if name == "window" else float(value)
+        except ValueError:
+            raise ValueError(f"{option}: {name}: expected a number, got {value!r}") from None
+    return SplitParams(**kw)
 
 
 def scores(kp, q, kp_true, q_true) -> dict:
@@ -168,9 +187,12 @@ def oracle_angles(r, setup: ChainSetup, true_split: bool) -> np.ndarray:
     return q
 
 
-def run_recording(k: int, fits, imu: str, seed: int, detail: dict | None = None) -> dict:
+def run_recording(k: int, fits, imu: str, seed: int, detail: dict | None = None,
+                  filter_split: SplitParams | None = None) -> dict:  # fmt: skip
     """Scores of every variant on recording k (prior fitted on the others); ``detail``: a
-    dict that receives the pinch attribution and the geometry-correction experiment."""
+    dict that receives the pinch attribution and the geometry-correction experiment;
+    ``filter_split``: the "split filter" variant's settings (default
+    ``SplitParams(method="filter")``)."""
     fit = fits[k]
     others = [clip_to_limits(f.joint_angles) for j, f in enumerate(fits) if j != k]
     prior = fit_prior(others)  # never sees recording k
@@ -187,7 +209,9 @@ def run_recording(k: int, fits, imu: str, seed: int, detail: dict | None = None)
         "tracker": TrackerParams(coupling_prior=prior),
         "prior only": TrackerParams(coupling_prior=prior, estimate_split=False),
         "fixed": TrackerParams(coupling="fixed"),
-        "split filter": TrackerParams(coupling_prior=prior, split=SplitParams(method="filter")),
+        "split filter": TrackerParams(
+            coupling_prior=prior, split=filter_split or SplitParams(method="filter")
+        ),
     }
     for name, params in variants.items():
         st = HandTracker(profile, params).process_states(r.t, r.accel, r.gyro)
@@ -218,7 +242,13 @@ def main(argv=None) -> int:
         action="store_true",
         help="also print where the pinch error comes from (see the docstring)",
     )
+    ap.add_argument("--filter-set", default="", metavar="NAME=VALUE,...",
+                    help="override SplitParams fields of the 'split filter' variant")  # fmt: skip
     args = ap.parse_args(argv)
+    try:
+        filter_split = split_params("filter", args.filter_set, "--filter-set")
+    except ValueError as exc:
+        ap.error(str(exc))
     paths = args.recordings or sorted(glob.glob(str(DEFAULT_DATA / "*.npz")))
     if len(paths) < 2:
         print("bench_realmotion: need at least two recordings (cross-validation)", file=sys.stderr)
@@ -229,12 +259,13 @@ def main(argv=None) -> int:
         print(f"bench_realmotion: {exc}", file=sys.stderr)
         return 2
     print(f"IMU {args.imu}, 200 Hz, leave-one-recording-out prior; errors vs the fitted model")
+    print(f"split filter: {filter_split}")
     print(f"{'recording':22s} {'variant':13s} {'tip mm':>7s} {'mean mm':>8s} {'pinch mm':>9s}"
           f" {'worst deg':>10s} {'max deg':>8s} {'sum max':>8s}")  # fmt: skip
     table, details = [], []
     for k, fit in enumerate(fits):
         detail = {} if args.pinch_detail else None
-        res = run_recording(k, fits, args.imu, args.seed, detail)
+        res = run_recording(k, fits, args.imu, args.seed, detail, filter_split)
         table.append(res)
         details.append(detail)
         for name, s in res.items():
