@@ -42,6 +42,7 @@ from calibration.leverarm import (
 )
 from calibration.mounts import DEFAULT_MOUNT, MountParams, estimate_mounts
 from calibration.session import CalibrationError, CalibrationSession, Quality
+from calibration.spread import estimate_spread_arms
 from calibration.still import DEFAULT_STILL, StillParams, estimate_gyro_bias
 from oolglove.hand.names import DEFAULT_SEGMENTS, MODULE_NAMES
 from oolglove.profile import CalibrationProfile, HandGeometry, ImuMount, ProfileError
@@ -189,9 +190,18 @@ def estimate_profile(
                     qs.append(arms.quality)
                 except CalibrationError as e:
                     qs.append(Quality("flexarm", True, {}, f"not used: {e}"))
+            spread_arms = None
+            spread = session.pose("spread")
+            if spread is not None and segments == DEFAULT_SEGMENTS:
+                try:
+                    spread_arms = estimate_spread_arms(spread, bias, fits, q_mounts)
+                    qs.append(spread_arms.quality)
+                except CalibrationError as e:
+                    qs.append(Quality("spread", True, {}, f"not used: {e}"))
             try:
                 fit = fit_geometry(la, geometry, session.side, session.measurements,
-                                   segments=segments, flex_arms=arms)  # fmt: skip
+                                   segments=segments, flex_arms=arms,
+                                   spread_arms=spread_arms)  # fmt: skip
                 geometry = fit.geometry
                 positions = [tuple(p) for p in fit.positions]
                 qs.append(fit.quality)

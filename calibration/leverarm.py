@@ -312,10 +312,13 @@ def fit_geometry(
     prior_positions: np.ndarray | None = None,
     sd: PriorSD = PRIOR_SD,
     flex_arms: FlexArmEstimate | None = None,
+    spread_arms=None,
 ) -> GeometryFit:
     """The geometry that best fits the lever arms (see the module docstring); with
     ``flex_arms`` (:func:`estimate_flex_arms`) each chain's first bone and its module's x, z
-    position on the second bone are further observations.
+    position on the second bone are further observations; with ``spread_arms``
+    (:func:`calibration.spread.estimate_spread_arms`) each module's lever from its base,
+    ``L0 + s_x`` and ``s_y``.
     ``leverarms`` in H (``estimate_leverarms`` with mounts), usable; ``prior``: the
     measurement-based geometry; ``joint_angles`` (20,) rad of the rigid pose (default zero:
     fingers straight and together); ``prior_positions`` (6, 3) m the sensors' positions on
@@ -373,6 +376,14 @@ def fit_geometry(
                    lay.names.index(f"sensor.{mod}.z")]  # fmt: skip
             cov = flex_arms.cov[c] + np.eye(3) * sd.model_floor_m**2
             flex_obs.append((idx, v, np.linalg.inv(np.linalg.cholesky(cov))))
+    spread_obs = []  # (bone 0, sensor x, sensor y indices, observed (2,), whitening)
+    if spread_arms is not None:
+        for c, v in spread_arms.values.items():
+            mod = MODULE_NAMES[1 + CHAINS.index(c)]
+            idx = (lay.names.index(f"bone.{c}.0"), lay.names.index(f"sensor.{mod}.x"),
+                   lay.names.index(f"sensor.{mod}.y"))  # fmt: skip
+            cov = spread_arms.cov[c] + np.eye(2) * sd.model_floor_m**2
+            spread_obs.append((idx, v, np.linalg.inv(np.linalg.cholesky(cov))))
 
     def residuals(x: np.ndarray) -> np.ndarray:
         d = predict(x)
@@ -380,6 +391,7 @@ def fit_geometry(
         out += [wmat[j] @ (d[j - 1] - leverarms.positions[j]) for j in use]
         out.append(np.array([(length_of(x, w) - v) / s for w, v, s in lengths]))
         out += [wf @ (x[idx] - v) for idx, v, wf in flex_obs]
+        out += [ws @ (np.array([x[i0] + x[ix], x[iy]]) - v) for (i0, ix, iy), v, ws in spread_obs]
         return np.concatenate(out)
 
     sol = scipy.optimize.least_squares(residuals, x0, method="lm", x_scale=lay.sd)

@@ -18,7 +18,12 @@ drawing (:attr:`WizardPose.art`):
    scale (:func:`calibration.accel.fit_ellipsoid` with ``bias_only``), which would
    otherwise tilt the mounts by about a degree.
 6. ``flex``: the hand rests flat and still (on a table) while the fingers and the thumb
-   flex and extend a few times without spreading (each finger module's yaw).
+   flex and extend a few times without spreading (each finger module's yaw); then, from
+   ``collect_s["flex"]`` into the take (the progress bar's mark), they spread apart and
+   together a few times (the ``spread`` segment, ``collect_s["spread"]`` s after a
+   :data:`SPREAD_LEAD_S` s changeover: each module's sideways offset, hence the MCPs and the
+   thumb CMC across the hand, :mod:`calibration.spread`). One pose, two segments: the
+   spread takes no seventh pose.
 
 Timings (:class:`PoseTimings`): ``normal`` for people, ``fast`` only for the tests' end-to-end
 run against the emulator's autopilot (``oolglove calibrate --fast``, docs/calibration.md).
@@ -40,11 +45,15 @@ import numpy as np
 from calibration.leverarm import estimate_leverarms
 from calibration.mounts import DEFAULT_MOUNT, estimate_mounts
 from calibration.session import PoseSegment, Quality
+from calibration.spread import estimate_spread_arms
 from calibration.still import DEFAULT_STILL, estimate_gyro_bias, require_still
 from oolglove import rotations
 
 #: Largest angle (deg) between gravity in H and where a turned pose puts it.
 MAX_POSE_DEG = 35.0
+#: Seconds after the flex part of the ``flex`` take that belong to neither segment (the
+#: person changes from curling to spreading).
+SPREAD_LEAD_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -66,6 +75,7 @@ NORMAL = PoseTimings(
         "thumb_down": 2.0,
         "fingers_up": 2.0,
         "flex": 6.0,
+        "spread": 4.0,
     },
     30.0,
 )
@@ -80,6 +90,7 @@ FAST = PoseTimings(
         "thumb_down": 1.25,
         "fingers_up": 1.25,
         "flex": 2.5,
+        "spread": 2.5,
     },
     12.0,
 )
@@ -132,11 +143,18 @@ FINGERS_UP_ART = r"""
 """
 
 FLEX_ART = r"""
-     hand stays on the table; curl and stretch all fingers and the thumb
+     hand stays on the table; first curl and stretch all fingers and the thumb
       ___________________          ___________
      /                   \___     /           \_
     |_________________________|  |_____________)  )   <-> a few times
     =========== table ==========  ====== table =====
+
+     then (past the bar's mark) spread them apart and together, seen from above
+         _  _  _  _                 \  \ | /  /
+        | || || || |                 \  \|/  /
+        |          |  __    <->       |      |   __
+         \         |_/ /               \      \_/ /   thumb out
+          \__________/                  \________/
 """
 
 
@@ -147,6 +165,8 @@ class WizardPose:
     estimators: ``flat``, ``vertical``, ``flex`` or ``face_<k>``), ``up_in_hand`` (where gravity's
     "up" lies in H in this pose for a right hand, None: not checked here), ``fingers_move``
     (True for ``flex``: only the hand module must be still while collecting),
+    ``spread_after`` (True for ``flex``: the take goes on for ``collect_s["spread"]`` s
+    after the pose's own seconds and a changeover, the ``spread`` segment),
     ``shake_before`` (True for ``flat``: the motion between the movement and the stillness
     is the rigid-hand shake of :mod:`calibration.leverarm`, checked by the gate)."""
 
@@ -158,6 +178,7 @@ class WizardPose:
     up_in_hand: tuple[float, float, float] | None = None
     fingers_move: bool = False
     shake_before: bool = False
+    spread_after: bool = False
 
     def __post_init__(self) -> None:
         if not self.segment:
@@ -212,9 +233,12 @@ SCRIPT: tuple[WizardPose, ...] = (
         "flex",
         "Flex the fingers",
         "Lay the hand flat on the table again and keep it there. When asked, curl and stretch "
-        "all fingers and the thumb together, slowly, a few times, without spreading them.",
+        "all fingers and the thumb together, slowly, a few times, without spreading them; "
+        "when the bar passes its mark, keep them straight and spread them apart and "
+        "together (thumb out, middle finger side to side) until the bar is full.",
         FLEX_ART,
         fingers_move=True,
+        spread_after=True,
     ),
 )
 POSE_NAMES = tuple(p.name for p in SCRIPT)
@@ -229,6 +253,7 @@ def gate(
     accepted: dict[str, PoseSegment],
     side: str,
     shake: PoseSegment | None = None,
+    spread: PoseSegment | None = None,
 ) -> list[Quality]:
     """The qualities a take of ``pose`` must pass (all), given the takes already ``accepted``
     (pose name -> segment). ``flat``: still for >= 1 s, a plausible gyro bias; ``vertical``:
@@ -236,7 +261,9 @@ def gate(
     pose fails); ``palm_up``, ``thumb_down``, ``fingers_up``: still, and gravity within
     :data:`MAX_POSE_DEG` of where the pose puts it in H (through the hand module's mount
     from flat and vertical); ``flex``: every finger module's yaw (enough flexion about one
-    axis, the hand resting) and the side check of the vertical pose. ``shake``: the
+    axis, the hand resting) and the side check of the vertical pose, and with ``spread``
+    (its second segment) the spread's (:func:`calibration.spread.estimate_spread_arms`:
+    the thumb and enough fingers spread, straight). ``shake``: the
     rigid-hand shake before a ``shake_before`` pose (``flat``): enough rotation in several
     directions, the hand rigid (:func:`calibration.leverarm.estimate_leverarms`)."""
     spec = _BY_NAME.get(pose)
@@ -252,7 +279,11 @@ def gate(
     vertical = accepted.get("vertical")
     if pose == "flex":
         mounts, _ = estimate_mounts(flat, vertical, take, side, None, bias, DEFAULT_MOUNT)
-        return [m.quality for m in mounts[1:]] + ([mounts[0].quality] if vertical else [])
+        qs = [m.quality for m in mounts[1:]] + ([mounts[0].quality] if vertical else [])
+        if spread is not None and all(q.passed for q in qs):
+            q_mounts = np.array([m.q_segment_sensor for m in mounts])
+            qs.append(estimate_spread_arms(spread, bias, None, q_mounts).quality)
+        return qs
     win, still = require_still(take, DEFAULT_STILL)
     if not still.passed:
         return [still]
@@ -311,6 +342,7 @@ _REDO_FOR = {
     "vertical.still": "vertical",
     "mount[0]": "vertical",
     "flex": "flex",
+    "spread": "flex",
     "leverarm": "flat",
     "face_3.still": "palm_up",
     "face_4.still": "thumb_down",

@@ -31,7 +31,7 @@ from oolglove.hand.names import N_MODULES
 #: more orientations; name each ``face`` or ``face_<k>``); ``shake`` (the hand held rigid,
 #: fingers straight and together, turned and shaken briskly: the lever arms,
 #: :mod:`calibration.leverarm`).
-POSES = ("flat", "vertical", "flex", "face", "shake")
+POSES = ("flat", "vertical", "flex", "face", "shake", "spread")
 
 
 class CalibrationError(ValueError):

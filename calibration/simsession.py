@@ -46,6 +46,10 @@ FACE_UPS /= np.linalg.norm(FACE_UPS, axis=1, keepdims=True)
 #: Flexion amplitudes of the ``flex`` pose (rad, the simulator's drives): finger curls
 #: (MCP + PIP) and the thumb's curl (CMC flexion + MCP); no abduction.
 FLEX_CURL, THUMB_CURL, FLEX_HZ = 1.8, 0.9, 0.5
+#: The ``spread`` pose (`calibration.spread`): peak drives (rad) of the thumb and finger
+#: abductions (the middle finger side to side), as the autopilot's, and the frequency (Hz).
+SPREAD_AMP = np.array([0.6, 0.0, 0.0, 0.3, 0.0, 0.12, 0.0, 0.2, 0.0, 0.35])
+SPREAD_HZ = 0.8
 
 
 @dataclass(frozen=True)
@@ -53,13 +57,15 @@ class PoseStep:
     """One step of the schedule: pose ``name``, hand orientation relative to the flat pose
     (``q_rel`` wxyz, q_WH = Rz(heading) * q_rel), ``hold_s`` seconds, ``flex`` fingers,
     ``shake``: the rigid hand turned and shaken about that orientation during the hold (the
-    autopilot's shake, :data:`oolglove.emulator.autopilot.SHAKE_AMP`)."""
+    autopilot's shake, :data:`oolglove.emulator.autopilot.SHAKE_AMP`), ``spread``: the
+    fingers, straight, spread apart and together (:data:`SPREAD_AMP`)."""
 
     name: str
     q_rel: np.ndarray
     hold_s: float
     flex: bool = False
     shake: bool = False
+    spread: bool = False
 
 
 def default_schedule(
@@ -70,9 +76,11 @@ def default_schedule(
     flex_s: float = 6.0,
     face_s: float = 1.5,
     shake_s: float = 0.0,
+    spread_s: float = 0.0,
 ) -> list[PoseStep]:
     """(with ``shake_s`` > 0: a ``shake`` of that many seconds, the hand lifted,) flat,
-    vertical (thumb up), flex (hand flat), then the twelve faces."""
+    vertical (thumb up), flex (hand flat), (with ``spread_s`` > 0: a ``spread`` of that many
+    seconds,) then the twelve faces."""
     ident = np.array([1.0, 0.0, 0.0, 0.0])
     roll = np.pi / 2 if side == "right" else -np.pi / 2
     lifted = rotations.from_axis_angle(np.array([0.0, 1.0, 0.0]), np.radians(-25.0))
@@ -82,6 +90,8 @@ def default_schedule(
         PoseStep("vertical", rotations.from_axis_angle(np.array([1.0, 0, 0]), roll), vertical_s),
         PoseStep("flex", ident, flex_s, flex=True),
     ]
+    if spread_s > 0:
+        steps.append(PoseStep("spread", ident, spread_s, spread=True))
     if faces:
         z = np.array([0.0, 0.0, 1.0])
         steps += [
@@ -143,10 +153,12 @@ class _ScriptedHand:
 
 
 class _ScriptedFingers:
-    """FingerMotion stand-in: all drives zero except the flex steps' flexion."""
+    """FingerMotion stand-in: all drives zero except the flex steps' flexion and the spread
+    steps' abductions."""
 
     def __init__(self, sched: _Schedule) -> None:
         self.windows = [sched.window(k) for k, st in enumerate(sched.steps) if st.flex]
+        self.spreads = [sched.window(k) for k, st in enumerate(sched.steps) if st.spread]
         self.amp = np.array(
             [0.0, THUMB_CURL, FLEX_CURL, 0, FLEX_CURL, 0, FLEX_CURL, 0, FLEX_CURL, 0]
         )
@@ -160,6 +172,12 @@ class _ScriptedFingers:
         for a, b in self.windows:
             env = ramp_in(t, a, 0.5) * (1 - ramp_in(t, b - 0.5, 0.5))
             out += self.amp * (env * 0.5 * (1 - np.cos(2 * np.pi * FLEX_HZ * (t - a))))[..., None]
+        for a, b in self.spreads:
+            env = ramp_in(t, a, 0.3) * (1 - ramp_in(t, b - 0.3, 0.3))
+            ph = 2 * np.pi * SPREAD_HZ * (t - a)
+            wave = np.repeat((0.5 * (1 - np.cos(ph)))[..., None], 10, -1)
+            wave[..., 5] = np.sin(ph)  # the middle finger to either side
+            out += SPREAD_AMP * (env[..., None] * wave)
         return out
 
 
@@ -192,13 +210,15 @@ def simulate_session(
     schedule: Sequence[PoseStep] | None = None,
     measurement_noise_m: float = 0.002,
     shake_s: float = 0.0,
+    spread_s: float = 0.0,
 ) -> tuple[CalibrationSession, SimResult]:
     """A simulated calibration session (poses of :func:`default_schedule`) and the
     simulator's whole result (``.true_profile`` is the truth). ``wobble``: pose name ->
     sway amplitude (rad) during a pose meant to be still; ``skip``: pose names left out;
-    ``shake_s``: seconds of a rigid-hand shake first (the lever arms), 0 for none."""
+    ``shake_s``: seconds of a rigid-hand shake first (the lever arms), 0 for none;
+    ``spread_s``: seconds of a spread after the flex (`calibration.spread`), 0 for none."""
     steps = (list(schedule) if schedule is not None
-             else default_schedule(side, faces, shake_s=shake_s))  # fmt: skip
+             else default_schedule(side, faces, shake_s=shake_s, spread_s=spread_s))  # fmt: skip
     sched = _Schedule(steps, move_s)
     sim = Simulator(
         "still",

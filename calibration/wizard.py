@@ -15,7 +15,8 @@ walks the pose script (:data:`calibration.poses.SCRIPT`); per pose the states ar
   thresholds, no drift of gravity). Before a ``shake_before`` pose (``flat``) the frames of
   this state (up to :data:`MAX_SHAKE_S`) are the rigid-hand shake; the take's gate checks
   it too, and an accepted one goes into the session as the ``shake`` segment.
-* ``collecting``: ``timings.collect_s[pose]`` seconds of frames (``progress`` events). A
+* ``collecting``: ``timings.collect_s[pose]`` seconds of frames (``progress`` events; ``flex``
+  goes on for ``SPREAD_LEAD_S + collect_s["spread"]`` s more, the ``spread`` segment). A
   module that moves (sd over twice the still thresholds; ``flex``: the hand module over four
   times) or stops answering aborts the take: ``redo``, back to ``waiting_still``.
 * the take's gate (:func:`calibration.poses.gate`): all its qualities must pass, else
@@ -45,7 +46,15 @@ from typing import Any
 import numpy as np
 
 from calibration.estimate import CalibrationReport, estimate_profile
-from calibration.poses import FACE_POSES, NORMAL, SCRIPT, PoseTimings, gate, pose_to_redo
+from calibration.poses import (
+    FACE_POSES,
+    NORMAL,
+    SCRIPT,
+    SPREAD_LEAD_S,
+    PoseTimings,
+    gate,
+    pose_to_redo,
+)
 from calibration.session import (
     CalibrationError,
     CalibrationSession,
@@ -330,25 +339,35 @@ class Wizard:
                     t, f"{what} while collecting pose {p.name!r}; hold it still", "moved", out
                 )
                 return
-        need = self.timings.collect_s[p.name]
+        own = self.timings.collect_s[p.name]
+        need = own + (SPREAD_LEAD_S + self.timings.collect_s["spread"] if p.spread_after else 0.0)
         if t - self._t_progress >= _PROGRESS_EVERY_S:
             self._t_progress = t
-            out.append(
-                Event(
-                    "progress", t, {"pose": p.name, "fraction": round(min(1.0, (t - t0) / need), 3)}
-                )
-            )
+            data = {"pose": p.name, "fraction": round(min(1.0, (t - t0) / need), 3)}
+            if p.spread_after:  # which part of the take: the person switches at "spread"
+                data["phase"] = "curl" if t - t0 < own else "spread"
+            out.append(Event("progress", t, data))
         if t - t0 < need:
             return
         tt = np.array([r[0] for r in self._take])
+        spread = None
         try:
+            part = tt - t0 < own if p.spread_after else np.ones(len(tt), bool)
             seg = PoseSegment(
                 p.segment,
-                tt,
-                np.array([r[1] for r in self._take]),
-                np.array([r[2] for r in self._take]),
+                tt[part],
+                np.array([r[1] for r, k in zip(self._take, part, strict=True) if k]),
+                np.array([r[2] for r, k in zip(self._take, part, strict=True) if k]),
             )
-            qs = gate(p.name, seg, self.accepted, self.side, self._shake)
+            if p.spread_after:
+                rest = tt - t0 >= own + SPREAD_LEAD_S
+                spread = PoseSegment(
+                    "spread",
+                    tt[rest],
+                    np.array([r[1] for r, k in zip(self._take, rest, strict=True) if k]),
+                    np.array([r[2] for r, k in zip(self._take, rest, strict=True) if k]),
+                )
+            qs = gate(p.name, seg, self.accepted, self.side, self._shake, spread)
         except CalibrationError as e:  # data no estimator can use (units, too short)
             seg, qs = None, [Quality(f"{p.name}.take", False, {}, str(e))]
         ok = all(q.passed for q in qs)
@@ -373,6 +392,8 @@ class Wizard:
             self._redo(t, reason, back, out)
             return
         self.accepted[p.name] = seg
+        if spread is not None:
+            self.accepted["spread"] = spread
         if p.shake_before and self._shake is not None:
             self.accepted["shake"] = self._shake
         self._enter(State.DONE, t, out)
@@ -421,7 +442,7 @@ class Wizard:
             self._announce(t, out)
             return
         order = [p.name for p in SCRIPT]
-        named = [self.accepted[n] for n in ("flat", "vertical", "flex", "shake")
+        named = [self.accepted[n] for n in ("flat", "vertical", "flex", "shake", "spread")
                  if n in self.accepted]  # fmt: skip
         faces = [replace(self.accepted[n], name=f"face_{k + 1}") for k, n in enumerate(FACE_POSES)]
         session = CalibrationSession(named + faces, self.side, self.measurements, self.subject)
@@ -441,6 +462,8 @@ class Wizard:
         pose = pose_to_redo(failed.name)
         self._k = order.index(pose)
         self.accepted.pop(pose, None)
+        if SCRIPT[self._k].spread_after:
+            self.accepted.pop("spread", None)
         if SCRIPT[self._k].shake_before:
             self.accepted.pop("shake", None)
         if self._attempts[pose] >= self.max_attempts:

@@ -90,3 +90,20 @@ def test_emulate_autopilot_prints_the_hand_and_writes_the_truth(tmp_path, capsys
     assert _same(CalibrationProfile.load(truth), draw_true_profile(9))
     assert main([*argv, "--autopilot-truth", str(truth)]) == 2
     assert "exists" in capsys.readouterr().err  # never overwritten
+
+
+@pytest.mark.parametrize("timing", ["normal", "fast"])
+def test_the_flex_step_curls_then_spreads_within_the_take(timing):
+    pilot = Autopilot(2, timing=timing)
+    k = next(i for i, s in enumerate(pilot.steps) if s.name == "flex")
+    step, start = pilot.steps[k], pilot.timeline.hold_start[k]
+    (fa, fd), (sa, sd) = step.flex, step.spread
+    assert fa + fd < sa  # the curls end before the spread starts
+    t = start + np.linspace(fa, sa + sd, 400)
+    q = pilot.truth(t).joint_angles  # (N, 20): per chain flex0, abd, flex1, flex2
+    curl, spread = t < start + fa + fd, t > start + sa
+    flexion = np.abs(np.concatenate([q[:, 0::4], q[:, 2::4], q[:, 3::4]], 1))
+    abduction = np.abs(q[:, 1::4])
+    assert abduction[curl].max() < 1e-6 and flexion[curl].max() > 0.5
+    assert flexion[spread].max() < 1e-6
+    assert abduction[spread, 0].max() > 0.5 and (abduction[spread].max(0) > 0.1).all()

@@ -13,10 +13,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from calibration import CalibrationError, HandMeasurements
-from calibration.poses import FAST, NORMAL, POSE_NAMES, TIMINGS
+from calibration import CalibrationError, HandMeasurements, poses
+from calibration.poses import FAST, NORMAL, POSE_NAMES, SCRIPT, TIMINGS
 from calibration.wizard import State, Wizard
 from oolglove import rotations
+from oolglove.emulator import autopilot
 from oolglove.emulator.autopilot import WIZARD_TIMINGS, Autopilot
 
 RATE = 200.0
@@ -67,6 +68,11 @@ def test_the_states_run_in_order_and_the_profile_recovers_the_truth(clean):
     assert _mount_error_deg(p, true) < 5.0  # accel uncorrected (no faces): ~1-3 deg of tilt
     # the default mounts are off by up to 20 deg; the estimate is much closer than nominal
     assert p.quality["gyro_bias"] == "pass"
+    # the flex take's second part is the spread: in the session, used for the geometry
+    spread = wz.result.session.pose("spread")
+    flex = wz.result.session.pose("flex")
+    assert spread is not None and spread.t[0] - flex.t[-1] >= poses.SPREAD_LEAD_S - 0.01
+    assert p.quality["spread"] == "pass" and p.quality["spread.chains_used"] == 5
 
 
 def test_the_events_are_json_with_their_documented_fields(clean):
@@ -169,7 +175,10 @@ def test_the_autopilot_holds_each_pose_for_the_wizard_timings():
     for name, timings in TIMINGS.items():
         still_s, collect = WIZARD_TIMINGS[name]
         assert (still_s, collect) == (timings.still_s, timings.collect_s)
-    assert NORMAL.collect_s.keys() == set(POSE_NAMES)
+    # every pose, and the spread: the second segment of the flex take (no seventh pose)
+    assert NORMAL.collect_s.keys() == {*POSE_NAMES, "spread"} and len(POSE_NAMES) <= 6
+    assert [p.name for p in SCRIPT if p.spread_after] == ["flex"]
+    assert autopilot.SPREAD_LEAD_S == poses.SPREAD_LEAD_S
 
 
 def test_accel_in_the_wrong_unit_fails_the_take_with_the_reason():

@@ -20,3 +20,21 @@ def test_bench_calibration_smoke():
     assert row[1] == "yes" and int(row[2]) == 6  # passed, no take redone
     wizard_s, mount_deg, gyro_dps = float(row[3]), float(row[5]), float(row[6])
     assert 10 < wizard_s < 120 and mount_deg < 2.0 and gyro_dps < 0.05
+
+
+def test_bench_calibration_decompose_and_closure_smoke():
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "bench_calibration.py"), "--n", "1",
+         "--presets", "grasp", "--duration", "3", "--no-realmotion", "--timing", "fast",
+         "--decompose", "--closure"],
+        capture_output=True, text=True, timeout=300, check=True, cwd=ROOT,
+    ).stdout  # fmt: skip
+    lines = out.splitlines()
+    k = next(k for k, line in enumerate(lines) if line.startswith("decomposition"))
+    names = lines[k + 1].split()[2:]  # est, then one column per group
+    row = dict(zip(names, map(float, lines[k + 2].split()[2:]), strict=True))
+    assert row["est"] > 1.0 and len(names) == 11
+    assert row["geometry"] < min(row["est"], 1.15)  # the true geometry: (nearly) the truth
+    k = next(k for k, line in enumerate(lines) if line.startswith("closure experiment"))
+    cl = lines[k + 2].split()
+    assert cl[0] == "0" and cl[2] in ("yes", "no") and lines[k + 3].startswith("mean")

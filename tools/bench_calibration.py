@@ -32,7 +32,15 @@ geometry from the ruler measurements alone, ``lever`` the lever arms without the
 accelerations, ``est+tg`` the estimated sensors and mounts on the true geometry (what the
 geometry estimate costs), each with its ratio to ``true``. The first table's ``mcp_mm`` and
 ``sensor_mm`` are the MCP + thumb CMC and the sensor position rms errors (3-D), ``m_*`` the
-same for the measured-only geometry.
+same for the measured-only geometry. The wizard's flex take ends with the spread
+(`calibration.spread`), which every estimate but ``measured`` uses.
+
+``--decompose``: on the simulator scenarios, the ratio with one group of the estimated
+profile's quantities set to the truth (`GROUPS`, :func:`with_truth`): what each costs.
+``--closure``: the closure experiment (`calibration.closure`): the estimated profile updated
+by a simulated take in which the true hand touches the thumb tip to each fingertip it can
+reach (a person's own joint split, 2 mm contact offsets; and an ideal variant without
+either), with the tracker's joint angles during the holds.
 """
 
 from __future__ import annotations
@@ -192,24 +200,17 @@ def keypoint_rms(profile: CalibrationProfile, r, t0: float = 1.5) -> float:
 
 #: The decomposition's variants (``--decompose``): the estimated profile with one group of
 #: quantities set to the truth.
-GROUPS = (
-    "finger_bones",
-    "mcp",
-    "mcp_x_shift",
-    "thumb",
-    "sensors",
-    "mounts",
-    "geometry",
-    "geometry_but_x_shift",
-)
+GROUPS = ("finger_bones", "mcp", "mcp_x_shift", "lateral", "thumb_cmc", "thumb", "sensors",
+          "mounts", "geometry", "geometry_but_x_shift")  # fmt: skip
 
 
 def with_truth(est: CalibrationProfile, true: CalibrationProfile, group: str) -> CalibrationProfile:
     """``est`` with one group of quantities set to the truth: ``finger_bones`` the four
     fingers' bones, ``mcp`` the four finger MCPs, ``mcp_x_shift`` every base (MCPs and thumb
     CMC) moved along x by the finger MCPs' mean x error (the hand module's position along the
-    hand, which only the ruler's hand length pins), ``thumb`` the thumb CMC and bones,
-    ``sensors`` the sensor positions, ``mounts`` the mount rotations, ``geometry`` all bases
+    hand, which only the ruler's hand length pins), ``lateral`` the y (across the hand) of
+    every MCP and the thumb CMC, ``thumb_cmc`` the thumb CMC, ``thumb`` the thumb CMC and
+    bones, ``sensors`` the sensor positions, ``mounts`` the mount rotations, ``geometry`` all bases
     and bones, ``geometry_but_x_shift`` the true geometry moved along x by the estimate's
     ``mcp_x_shift`` (what is left when all but the hand length is right)."""
     if group == "geometry_but_x_shift":
@@ -232,6 +233,12 @@ def with_truth(est: CalibrationProfile, true: CalibrationProfile, group: str) ->
         shift = np.array([dx, 0.0, 0.0])
         mcp = {f: v + shift for f, v in mcp.items()}
         cmc = cmc + shift
+    if group == "lateral":
+        for f in FINGERS:
+            mcp[f][1] = gt.mcp_positions[f][1]
+        cmc[1] = gt.thumb_cmc[1]
+    if group == "thumb_cmc":
+        cmc = np.array(gt.thumb_cmc)
     if group in ("thumb", "geometry"):
         cmc, bones["thumb"] = np.array(gt.thumb_cmc), gt.bone_lengths["thumb"]
     if group == "sensors":

@@ -74,8 +74,8 @@ def add_parser(sub) -> None:
         "calibrate",
         help="calibrate a glove to a person (guided wizard)",
         description="Guided calibration: six poses (flat, thumb up, palm up, thumb down, fingers "
-        "up, flex the fingers), about 35 s, checked as they are made and redone where poor; "
-        "writes the person's profile, a "
+        "up, flex and spread the fingers), about 45 s, checked as they are made and redone "
+        "where poor; writes the person's profile, a "
         "report and the recorded session.",
         epilog=EPILOG,
         formatter_class=_Formatter,
@@ -174,6 +174,7 @@ class _RichFace:
         self._progress = None
         self._task = None
         self._pose = None
+        self._phase = None
 
     def _stop_bar(self) -> None:
         if self._progress is not None:
@@ -192,7 +193,7 @@ class _RichFace:
             d = e.data
             if e.kind == "start":
                 c.print(
-                    f"Calibrating the {d['side']} hand: {len(d['poses'])} poses, about 35 s "
+                    f"Calibrating the {d['side']} hand: {len(d['poses'])} poses, about 45 s "
                     f"(at most {d['time_limit_s']:g} s). Ctrl-C stops; nothing is written."
                 )
             elif e.kind == "pose":
@@ -212,6 +213,7 @@ class _RichFace:
                     text = "collecting: now curl and stretch all fingers and the thumb, slowly"
                 c.print(f"  [{d['pose']}] {text}")
                 if d["state"] == "collecting":
+                    self._phase = None
                     self._progress = Progress(
                         TextColumn("  collecting"),
                         BarColumn(),
@@ -222,6 +224,10 @@ class _RichFace:
                     self._task = self._progress.add_task("collect", total=1.0)
                     self._progress.start()
             elif e.kind == "progress" and self._progress is not None:
+                if d.get("phase") == "spread" and self._phase != "spread":
+                    c.print(f"  [{d['pose']}] now, fingers straight, spread them apart "
+                            f"and together (thumb out, middle side to side)")  # fmt: skip
+                self._phase = d.get("phase")
                 self._progress.update(self._task, completed=d["fraction"])
             elif e.kind == "take":
                 self._stop_bar()

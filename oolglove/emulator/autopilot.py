@@ -13,7 +13,8 @@ each, m/s^2 and rad/s in each sensor frame) for `oolglove.emulator.core.DeviceCo
   `oolglove.sim.imu`). Biases are constant (a calibration lasts a minute). The joint
   coupling is the tracker's prior (the hand "follows the model" there).
 * **the pose script** (:func:`script`): the documented sequence of docs/calibration.md,
-  flat, thumb up (vertical), palm up, thumb down, fingers up, flex, with human-like reaction
+  flat, thumb up (vertical), palm up, thumb down, fingers up, flex (the curls, then the
+  fingers and the thumb spread apart and together: :data:`SPREAD_AMP`), with human-like reaction
   times and move durations drawn from ``seed``, each pose held long enough for the wizard's
   timings (``fast`` for the tests' ``--fast`` wizard). The autopilot never hears from the
   wizard: like a person following the printed instructions it performs the script from
@@ -53,10 +54,17 @@ BONE_SCALE = (0.95, 1.05)
 #: tests/test_autopilot.py checks they agree).
 WIZARD_TIMINGS = {
     "normal": (0.5, {"flat": 3.0, "vertical": 2.5, "palm_up": 2.0, "thumb_down": 2.0,
-                     "fingers_up": 2.0, "flex": 6.0}),
+                     "fingers_up": 2.0, "flex": 6.0, "spread": 4.0}),
     "fast": (0.3, {"flat": 1.6, "vertical": 1.4, "palm_up": 1.25, "thumb_down": 1.25,
-                   "fingers_up": 1.25, "flex": 2.5}),
+                   "fingers_up": 1.25, "flex": 2.5, "spread": 2.5}),
 }  # fmt: skip
+#: The changeover (s) between the flex take's curls and its spread (calibration.poses).
+SPREAD_LEAD_S = 0.5
+#: The spread (end of the flex take): peak drives (rad; `oolglove.sim.motion.DRIVE_NAMES`):
+#: thumb out, index, ring and little abducted, the middle finger side to side; and the
+#: frequency (Hz, normal and fast).
+SPREAD_AMP = np.array([0.6, 0.0, 0.0, 0.3, 0.0, 0.12, 0.0, 0.2, 0.0, 0.35])
+SPREAD_HZ = {"normal": 0.8, "fast": 1.2}
 FAULT_KINDS = ("wobble", "skip", "noshake")
 #: Seconds of the rigid-hand shake before the flat pose (normal, fast): the lever arms.
 SHAKE_S = {"normal": 3.0, "fast": 1.5}
@@ -99,8 +107,10 @@ class Step:
     """One step of the script: the hand's orientation ``q_rel`` (wxyz, relative to flat) at
     the end of a ``move_s`` s move, then held ``hold_s`` s; ``flex`` (start, duration) s
     into the hold; ``sway`` (start, rad) into the hold: a sway of that amplitude to the end;
-    ``take`` the pose the wizard is meant to be collecting (None: rest, a redo's lift);
-    ``shake``: the hand is turned and shaken (rigid, fingers straight) during the hold."""
+    ``spread`` (start, duration) s into the hold: the fingers, straight, spread apart and
+    together; ``take`` the pose the wizard is meant to be collecting (None: rest, a redo's
+    lift); ``shake``: the hand is turned and shaken (rigid, fingers straight) during the
+    hold."""
 
     name: str
     q_rel: np.ndarray
@@ -108,6 +118,7 @@ class Step:
     hold_s: float
     flex: tuple[float, float] | None = None
     sway: tuple[float, float] | None = None
+    spread: tuple[float, float] | None = None
     take: str | None = None
     shake: bool = False
 
@@ -168,10 +179,12 @@ def script(side: str = "right", timing: str = "normal", faults=(), seed: int = 0
             # the person does not turn: lifts the hand a little and holds the previous pose
             steps.append(Step("skip-lift", rotations.multiply(previous, lifted), move(), 0.1))
             steps.append(Step(pose, previous, move(), hold(pose), take=pose))
-        if pose == "flex":
-            h = still_s + collect["flex"] + (0.8 if fast else 2.0)
-            flex = (still_s + 0.3, collect["flex"] + (0.6 if fast else 1.0))
-            steps.append(Step(pose, target, move(), h, flex=flex, take=pose))
+        if pose == "flex":  # curls within the take's own seconds, then the spread
+            own, sp = collect["flex"], collect["spread"]
+            h = still_s + own + SPREAD_LEAD_S + sp + (0.8 if fast else 2.0)
+            flex = (still_s + 0.2, own - 0.4)
+            spread = (still_s + own + 0.35, SPREAD_LEAD_S + sp - 0.1)
+            steps.append(Step(pose, target, move(), h, flex=flex, spread=spread, take=pose))
         else:
             steps.append(Step(pose, target, move(), hold(pose), take=pose))
         steps[-1] = replace(steps[-1], hold_s=steps[-1].hold_s + react())
@@ -237,16 +250,18 @@ class _ScriptedHand:
 
 
 class _ScriptedFingers:
-    """The simulator's FingerMotion stand-in: drives zero except the flex steps' curls."""
+    """The simulator's FingerMotion stand-in: zero except the flex steps' curls and spreads."""
 
     #: Peak curls (rad) of the ten drives: thumb CMC curl, fingers' MCP+PIP curls.
     AMP = np.array([0.0, 0.9, 1.8, 0, 1.8, 0, 1.8, 0, 1.8, 0])
 
-    def __init__(self, line: _Timeline, hz: float) -> None:
+    def __init__(self, line: _Timeline, hz: float, spread_hz: float = 0.8) -> None:
         self.windows = [
             (line.hold_start[j] + s.flex[0], s.flex[1]) for j, s in enumerate(line.steps) if s.flex
         ]
-        self.hz = hz
+        self.spreads = [(line.hold_start[j] + s.spread[0], s.spread[1])
+                        for j, s in enumerate(line.steps) if s.spread]  # fmt: skip
+        self.hz, self.spread_hz = hz, spread_hz
 
     def coupling_offsets(self, t: np.ndarray) -> None:
         return None
@@ -258,6 +273,12 @@ class _ScriptedFingers:
             env = ramp_in(t, a, 0.3) * (1 - ramp_in(t, a + dur - 0.3, 0.3))
             wave = 0.5 * (1 - np.cos(2 * np.pi * self.hz * (t - a)))
             out += self.AMP * (env * wave)[..., None]
+        for a, dur in self.spreads:
+            env = ramp_in(t, a, 0.3) * (1 - ramp_in(t, a + dur - 0.3, 0.3))
+            ph = 2 * np.pi * self.spread_hz * (t - a)
+            wave = np.repeat((0.5 * (1 - np.cos(ph)))[..., None], 10, -1)
+            wave[..., 5] = np.sin(ph)  # the middle finger to either side
+            out += SPREAD_AMP * (env[..., None] * wave)
         return out
 
 
@@ -379,7 +400,9 @@ class Autopilot:
         )
         sim = Simulator("still", rate_hz, bare, imu, "follow_model", seed, "none", 1.5, 0.0)
         sim.glove.hand = _ScriptedHand(self.timeline, sim.glove.hand.yaw0, sim.glove.hand.P0)
-        sim.glove.fingers = _ScriptedFingers(self.timeline, 1.0 if timing == "fast" else 0.5)
+        sim.glove.fingers = _ScriptedFingers(
+            self.timeline, 1.0 if timing == "fast" else 0.5, SPREAD_HZ[timing]
+        )
         self._truth = sim.motion_source()
         p = self.true_profile
         self._ma = np.array([m.accel_matrix for m in p.imus])
