@@ -226,6 +226,19 @@ class SessionWriter:
             self._file.close()
 
 
+class _Bounded:
+    """A file's ``read`` that refuses a read past the end of the file: a damaged length field
+    in a record would otherwise ask for gigabytes (a MemoryError, not a clear error)."""
+
+    def __init__(self, f, size: int) -> None:
+        self._f, self._size = f, int(size)
+
+    def read(self, n: int = -1) -> bytes:
+        if n is not None and n > self._size - self._f.tell():
+            raise EOFError(f"a record of {n} bytes runs past the end of the file (damaged)")
+        return self._f.read(n)
+
+
 def read_session(
     path: str | Path,
 ) -> tuple[SessionInfo, Iterator[tuple[float, np.ndarray, np.ndarray]]]:
@@ -267,7 +280,7 @@ def read_session(
             with path.open("rb") as f:
                 # sequentially, in file order (the order the wizard saw; samples read in one
                 # burst share a receive time), so a truncated file gives what precedes the cut
-                for r in StreamReader(f).records:
+                for r in StreamReader(_Bounded(f, path.stat().st_size)).records:
                     if isinstance(r, Channel) and r.topic == topic:
                         wanted.add(r.id)
                     elif isinstance(r, McapMessage) and r.channel_id in wanted:
