@@ -60,7 +60,7 @@ from calibration.wizard import Wizard
 from oolglove import CalibrationProfile, HandTracker, rotations
 from oolglove.emulator.autopilot import Autopilot, draw_true_profile, finger_lengths_mm
 from oolglove.hand.kinematics import HandKinematics
-from oolglove.hand.names import CHAINS, FINGERS
+from oolglove.hand.names import CHAINS, FINGERS, MODULE_NAMES
 from oolglove.profile import HandGeometry
 from oolglove.sim.physics import GloveKinematics
 from oolglove.sim.simulator import Simulator
@@ -498,9 +498,9 @@ def main() -> None:
                  bone_f_mm=profile_errors(fingers, true)["bone_mm"])  # fmt: skip
         rows.append([e[k] for k in keys])
         done.append((seed, res.profile, meas, lever_only(res), true))
-        print(
-            f"{seed:>4} {'yes':>5} {len(res.takes):>5} " + " ".join(f"{e[k]:>9.3f}" for k in keys)
-        )
+        worst = MODULE_NAMES[int(e["mount_module"])]
+        print(f"{seed:>4} {'yes':>5} {len(res.takes):>5} "
+              + " ".join(f"{e[k]:>9.3f}" for k in keys) + f"  worst mount: {worst}")  # fmt: skip
     print(f"{len(done)} of {args.n} sessions passed")
     if rows:
         for line in _summary(np.array(rows), 9):
