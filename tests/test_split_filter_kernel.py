@@ -55,6 +55,7 @@ class NumpyReference:
         a, ar = np.exp(-dt / p.tau), np.exp(-dt / p.rate_tau)
         F = np.eye(6)
         F[:3, :3] = [[a, dt, 0.5 * dt * dt], [0.0, ar, dt], [0.0, 0.0, ar]]
+        F[3:, 3:] *= np.exp(-dt / getattr(p, "offset_tau", sf.OFFSET_TAU))
         Q = np.zeros((6, 6))
         Q[:3, :3] = p.jerk * np.array([[dt**5 / 20, dt**4 / 8, dt**3 / 6],
                                         [dt**4 / 8, dt**3 / 3, dt**2 / 2],

@@ -10,17 +10,19 @@ the state is
 
     x = [m, m', m'', b_x, b_y, b_z]
 
-(share, 1/s, 1/s^2; b, m/s^2, a slowly wandering offset of the measured relative
-acceleration: gravity leaking through small orientation errors). The deviation is a share,
-as in the window estimator: a straight finger (u ~ 0) has no split to get wrong, and its
-first flexion is the prior's whatever the filter believes (a deviation in radians let
-spread and abduction motion push straight fingers into a hyperextended MCP). The process
-model is a constant-acceleration model with white jerk (``jerk``, 1/s^5 per s) whose
+(share, 1/s, 1/s^2; b, m/s^2, an offset of the measured relative acceleration: gravity
+leaking through the orientation errors of the fusion, which change with the motion). The
+deviation is a share, as in the window estimator: a straight finger (u ~ 0) has no split to
+get wrong, and its first flexion is the prior's whatever the filter believes (a deviation in
+radians let spread and abduction motion push straight fingers into a hyperextended MCP). The
+process model is a constant-acceleration model with white jerk (``jerk``, 1/s^5 per s) whose
 deviation decays toward 0 (the prior) with time constant ``tau`` s and its rate and
-acceleration with ``rate_tau`` (factors exp(-dt/tau)), and a random-walk offset
-(``offset_rw``, (m/s^2)^2 per s). The measurement is the chain sensor's acceleration
-relative to the hand sensor's, both rotated to W (gravity and the hand's translation
-cancel):
+acceleration with ``rate_tau`` (factors exp(-dt/tau)), and an offset that decays toward 0
+with time constant ``offset_tau`` (`OFFSET_TAU`, 0.3 s) driven by white noise ``offset_rw``
+((m/s^2)^2 per s; stationary sd ``sqrt(offset_rw offset_tau / 2)``): coloured measurement
+noise, so that the filter does not take correlated orientation errors for a split. The
+measurement is the chain sensor's acceleration relative to the hand sensor's, both rotated
+to W (gravity and the hand's translation cancel):
 
     a_rel = A'' + d^2/dt^2 [M(t) v(th)],   M = L0 R_WH Rz(s abd),   v(th) = (cos th, 0, -sin th)
 
@@ -39,10 +41,10 @@ holds (and decays), its rate and acceleration are set to 0. ``m`` is kept within
 ``max_share_change`` (after every step) and, at each update, within what leaves both
 flexions inside their limits.
 
-`SplitFilter.run` has `SplitEstimator.run`'s signature: the frame-independent parts are
-vectorised over the frames, the per-frame recursion is one compiled loop (`_filter_frames`,
-`oolglove._jit.njit`) that continues across calls, so one frame at a time and a batch give
-the same result.
+`SplitFilter.run` has `SplitEstimator.run`'s signature and is one compiled call
+(`_filter_frames`, `oolglove._jit.njit`): each frame's quantities, then the recursion, with
+the last three frames kept between calls, so one frame at a time and a batch give the same
+result (about 7 us for a one-frame call).
 """
 
 from __future__ import annotations
@@ -54,6 +56,12 @@ import numpy as np
 from oolglove._jit import njit
 from oolglove.hand.limits import JOINT_LOWER, JOINT_UPPER
 from oolglove.solver.chains import ChainSetup
+
+#: Time constant (s) of the relative-acceleration offset's decay toward 0, used while
+#: `SplitParams` has no ``offset_tau`` field (the orientation errors it stands for change
+#: with the motion: a random walk, the limit of an infinite time constant, let the MCP share
+#: absorb them; tools/bench_tracker.py (a) 1.20 -> 0.85 mm with the same real-motion figures).
+OFFSET_TAU = 0.3
 
 #: Columns of a frame's record per chain (`_filter_frames`' ``hist``).
 _T, _A, _M, _TH0, _Y, _U, _OK, _NCOL = 0, 1, 4, 13, 14, 17, 18, 19
@@ -108,7 +116,7 @@ def _filter_frames(t, R_WH, R_rel, sa, beta, f_W, valid, th0, geo, hist, n_hist,
     the records (`_record`) of the last frames, the newest last, n_hist (1,) how many of
     them are set; x (5, 6), P (5, 6, 6), t_state (1,) (NaN: none yet) are updated in place;
     out (n, 5) receives the first flexions. prm: jerk, tau, rate_tau, offset_rw, accel_sd,
-    min_rate, max_dt, max_share; lims (4, 5): lo1, hi1, lo2, hi2."""
+    min_rate, max_dt, max_share, offset_tau; lims (4, 5): lo1, hi1, lo2, hi2."""
     jerk, tau, rate_tau, offset_rw = prm[0], prm[1], prm[2], prm[3]
     r2, min_rate, max_dt, max_share = prm[4] * prm[4], prm[5], prm[6], prm[7]
     Fm = np.zeros((6, 6))
@@ -144,6 +152,9 @@ def _filter_frames(t, R_WH, R_rel, sa, beta, f_W, valid, th0, geo, hist, n_hist,
                         Q[i, q] = 0.0
                 Fm[0, 0], Fm[0, 1], Fm[0, 2] = a, dt, 0.5 * dt * dt
                 Fm[1, 1], Fm[1, 2], Fm[2, 2] = ar, dt, ar
+                ab = math.exp(-dt / prm[8])
+                for i in range(3, 6):
+                    Fm[i, i] = ab
                 q5, q4, q3 = jerk * dt**5 / 20, jerk * dt**4 / 8, jerk * dt**3 / 6
                 q3b, q2, q1 = jerk * dt**3 / 3, jerk * dt**2 / 2, jerk * dt
                 Q[0, 0], Q[0, 1], Q[0, 2] = q5, q4, q3
@@ -157,6 +168,8 @@ def _filter_frames(t, R_WH, R_rel, sa, beta, f_W, valid, th0, geo, hist, n_hist,
                     x[c, 0] = min(max(m0, -max_share), max_share)
                     x[c, 1] = ar * x1 + dt * x2
                     x[c, 2] = ar * x2
+                    for i in range(3, 6):
+                        x[c, i] *= ab
                     for i in range(6):  # T6 = F P
                         for q in range(6):
                             s = 0.0
@@ -290,8 +303,9 @@ class SplitFilter:
         lo, hi = JOINT_LOWER.reshape(5, 4), JOINT_UPPER.reshape(5, 4)
         self._lims = np.ascontiguousarray(np.stack([lo[:, 0], hi[:, 0], lo[:, 2], hi[:, 2]]))
         p = params
+        offset_tau = getattr(p, "offset_tau", OFFSET_TAU)
         self._prm = np.array([p.jerk, p.tau, p.rate_tau, p.offset_rw, p.accel_sd, p.min_rate,
-                              p.max_dt, p.max_share_change], float)  # fmt: skip
+                              p.max_dt, p.max_share_change, offset_tau], float)  # fmt: skip
         self.reset()
 
     def reset(self) -> None:
