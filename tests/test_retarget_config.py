@@ -60,7 +60,7 @@ CASES = [
     (_sub('side = "right"\n', ""), "side: missing (required)"),
     (_sub("keypoint = 8", "keypoint = 23"), "mapping.fingertip[1].keypoint: expected a keypoint"),
     (_sub("keypoint = 8", 'keypoint = "8"'), "mapping.fingertip[1].keypoint: expected an integer"),
-    (_sub("weight = 30.0", "weight = -1"), "mapping.fingertip[0].weight: expected a finite number"),
+    (_sub("= 300.0", "= -1"), "mapping.fingertip[0].weight: expected a finite number"),
     (_sub("scale = 0.92", "scale = 0"), "mapping.scale: expected a finite number in (0.0, 10.0]"),
     (_sub("scale = 0.92", "scael = 0.9"), "mapping: unknown key(s) scael"),
     (_sub("rotation_rpy_deg = [0.0, -90.0, 0.0]", "rotation_rpy_deg = [0, 90]"),

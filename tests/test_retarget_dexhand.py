@@ -211,7 +211,10 @@ def test_pinch_closes_the_robot_thumb_index_distance(right):
     floor = right.config.pinches[0].min_distance_m
     assert np.linalg.norm(kp0[4] - kp0[8]) > 0.04  # it starts open
     assert blend[0] == 0 and blend[-1] == 1
-    assert dist[-1] < floor + 0.002 and dist[0] > 2 * floor
+    # within 3 mm of the floor: where it settles depends on the path (18.8-19.6 mm for the
+    # shipped weights, closing in 0.6 s or 2 s; 18.9-19.1 mm with the earlier 10 x lighter
+    # tips), from over 2 x the floor
+    assert dist[-1] < floor + 0.003 and dist[0] > 2 * floor
     assert right.collisions() == []
 
 
@@ -530,3 +533,28 @@ def test_frame_kernels_match_their_numpy(right):
     nan_err = np.empty(2)
     assert np.isnan(_kin.tip_errors(np.array([[0.0, 0, 0], [np.nan, 0, 0]]), out,
                                     np.array([0, 1]), nan_err))  # fmt: skip
+
+
+def test_a_held_pose_settles_without_chatter(right):
+    """Real poses, each held still: the angles settle (no limit cycle of the QP steps, e.g.
+    an undamped step flipping a straight finger's joint frame to frame)."""
+    kp = recorded(400)
+    cfg = dataclasses.replace(right.config, filter=FilterConfig(kind="none"))
+    # the shipped solver (2 adaptive steps a frame); with 3 steps a frame one of these poses
+    # (frame 80) does chatter at each step's velocity limit, with the earlier weights too
+    _hold_poses(DexHandRetargeter(cfg), kp)
+
+
+def _hold_poses(rt, kp) -> None:
+    t = 0.0
+    for start in ["flat", *range(0, 400, 80), "flat"]:
+        frame = flat_hand() if start == "flat" else kp[start]
+        q = []
+        for _ in range(120):  # 1 s (from a curled finger to a flat one takes ~0.7 s)
+            t += 1 / 120
+            q.append(rt.retarget(frame, "right", t=t).positions)
+        steps = np.diff(q[-20:], axis=0)
+        assert np.abs(steps[-10:]).max() < 1e-3, start
+        # no joint going back and forth: consecutive steps of opposite sign, both > 0.1 mrad
+        flips = (steps[1:] * steps[:-1] < 0) & (np.minimum(abs(steps[1:]), abs(steps[:-1])) > 1e-4)
+        assert not flips.any(), (start, np.argwhere(flips))

@@ -17,6 +17,9 @@ scaled, frame by frame as our run's bone-length median stood; dex-retargeting ge
 the retargeting itself):
 - ``ours``: `oolglove.retarget.DexHandRetargeter` with the hand's shipped config;
 - ``ours-nocoll``: the same without self-collision avoidance (what the constraint costs);
+- ``floor``: the unhurried collision-free tip-only solve that defines "reachable" below (30
+  QP steps a frame, no velocity limit, the capsules kept apart; not a real-time method, no
+  times): about how close to the targets keeping the capsules apart lets a method come;
 - ``dex-vector`` and ``dex-dexpilot``: dex-retargeting's vector and DexPilot optimizers
   (nlopt SLSQP), wrist-to-fingertip vectors (DexPilot: also thumb-to-finger vectors), in their
   own virtual environment (``~/.cache/oolglove/bench-dexretarget``, made on first use with
@@ -149,10 +152,12 @@ def run_ours(cfg, kp: np.ndarray, fs: float) -> dict:
                 not_converged=s.not_converged)  # fmt: skip
 
 
-def reach_errors(cfg, kp: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
+def reach_errors(cfg, kp: np.ndarray, targets: np.ndarray | None = None,
+                 angles: list | None = None) -> np.ndarray:  # fmt: skip
     """(N, tips) m: how close an unhurried tip-only solve that keeps the capsules apart (30
     QP steps per frame, no velocity limit) gets each tip to its target (``targets`` (N, 21, 3)
-    m in the base frame, default the retargeter's own for kp)."""
+    m in the base frame, default the retargeter's own for kp). ``angles``: a list that gets
+    that solve's joint angles (N, n) appended (the "floor" row)."""
     from oolglove.retarget import DexHandRetargeter
 
     c = _unfiltered(cfg)
@@ -166,11 +171,14 @@ def reach_errors(cfg, kp: np.ndarray, targets: np.ndarray | None = None) -> np.n
     frames = [t.frame for t in c.fingertips]
     keys = [t.keypoint for t in c.fingertips]
     out = np.empty((len(kp), len(frames)))
+    q = np.empty((len(kp), len(rt.joint_names)))
     for i in range(len(kp)):
         for _ in range(4 if i == 0 else 1):  # the first frame starts from the rest pose
-            rt.retarget(kp[i], c.side)
+            q[i] = rt.retarget(kp[i], c.side).positions
         tg = rt.targets(kp[i]) if targets is None else targets[i]
         out[i] = np.linalg.norm(rt.frame_positions(frames) - tg[keys], axis=1)
+    if angles is not None:
+        angles.append(q)
     return out
 
 
@@ -407,7 +415,8 @@ def fmt_row(hand: str, data: str, method: str, m: dict) -> str:
     pinch = "-" if not m["pinch_n"] else f"{m['pinch_mean']:.1f}"
     mesh = "-" if m["mesh"] is None else str(m["mesh"])
     cells = [
-        hand, data, method, f"{m['p50']:.3f}", f"{m['p99']:.3f}", f"{m['cpu_p99']:.3f}",
+        hand, data, method, *(("-" if np.isnan(m[k]) else f"{m[k]:.3f}")
+                              for k in ("p50", "p99", "cpu_p99")),
         f"{m['tip_mean']:.1f}", f"{m['tip_p95']:.1f}", f"{m['tip_free']:.1f}",
         f"{m['tip_exact']:.1f} ({100 * m['exact_share']:.0f} %)",
         f"{pinch} ({m['pinch_n']})",
@@ -468,7 +477,8 @@ def main(argv: list[str] | None = None) -> int:
         ev = Evaluator(rt)
         for name, kp in sets.items():
             ours = run_ours(_unfiltered(cfg), kp, fs[name])
-            reach_err = reach_errors(cfg, kp, ours["targets"])
+            floor_q: list = []
+            reach_err = reach_errors(cfg, kp, ours["targets"], floor_q)
             reach, exact = reach_err < REACH_TOL_M, reach_err < EXACT_TOL_M
             posture = human_postures(rt, kp)
             methods = {
@@ -478,6 +488,11 @@ def main(argv: list[str] | None = None) -> int:
             if py is not None:
                 for kind, label in (("vector", "dex-vector"), ("DexPilot", "dex-dexpilot")):
                     methods[label] = run_dex(py, kind, rt, cfg, ours["targets"])
+            # the unhurried collision-free tip-only solve that defines "reachable": how close
+            # keeping the capsules apart lets any method come (no time: it is not a method)
+            nan = np.full(len(kp), np.nan)
+            methods["floor"] = dict(names=rt.joint_names, q=floor_q[0], wall=nan, cpu=nan,
+                                    failed=0, not_converged=0)  # fmt: skip
             for label, res in methods.items():
                 m = metrics(ev, res, kp, reach, ours, posture, exact)
                 print(fmt_row(hand, name, label, m), flush=True)

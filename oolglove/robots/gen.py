@@ -64,11 +64,19 @@ FINGERS = range(1, 6)
 CHAIN_NAMES = ("thumb", "index", "middle", "ring", "little")
 # retargeting weights (the posture's error is in rad, the others' in m): the tips dominate,
 # the intermediate links and the posture only pick among the poses that reach them (tips 30 /
-# 0.1 / 3e-4: tips 3.1 -> 1.7 mm on cube_med2_rightHand, posture 0.06 -> 0.16 rad); a pinch
-# keeps its ratio to the tips (10 x a tip's weight at full blend, 500 x its 2 % share)
-TIP_WEIGHT = 30.0
+# 0.1 / 3e-4: tips 3.1 -> 1.7 mm on cube_med2_rightHand, posture 0.06 -> 0.16 rad; tips 300:
+# 1.14 -> 0.79 mm, posture 0.15 -> 0.19 rad, the bench's other sets alike); a pinch keeps its
+# ratio to the tips (10 x a tip's weight at full blend, 500 x its 2 % share)
+TIP_WEIGHT = 300.0
 MID_WEIGHT = 0.1
-PINCH_WEIGHT = 300.0
+PINCH_WEIGHT = 3000.0
+# the dq regularisation damps each Gauss-Newton step (1e-4 at tips 30): at 1e-4 against tips
+# of 300 a static flat hand made the thumb's IP chatter +/-0.04 rad frame to frame (an
+# undamped step at the straight finger's singularity); 1e-3 stops that, 3e-3 also keeps a
+# finger from refolding 0.11 rad in a frame when a pinch lets go (tests/test_retarget_posture's
+# sweep; 0.07 rad) and leaves the tips where 1e-3 does (sim-pinch: 3.1 -> 2.4 mm, the pinch
+# error the same 2.9 mm)
+REGULARIZATION = 3e-3
 POSTURE_WEIGHT = 3e-4
 # PIP->tip vector tasks ([[mapping.vector]]): on the bench's sets they change neither the tips
 # nor the posture measurably with tips this heavy, but without them the simulated glove's
@@ -388,7 +396,7 @@ def config(s: str, description: str, name: str, comment: str) -> str:
         "rate_hz = 120.0",
         "iterations = 2",
         "adaptive_iterations = true",
-        "regularization = 1e-4",
+        f"regularization = {REGULARIZATION}",
         f"posture_weight = {POSTURE_WEIGHT}",
         'posture_source = "human"',
         "intermediate_full_error_m = 0.0",
