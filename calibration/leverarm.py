@@ -317,8 +317,8 @@ def fit_geometry(
     """The geometry that best fits the lever arms (see the module docstring); with
     ``flex_arms`` (:func:`estimate_flex_arms`) each chain's first bone and its module's x, z
     position on the second bone are further observations; with ``spread_arms``
-    (:func:`calibration.spread.estimate_spread_arms`) each module's lever from its base,
-    ``L0 + s_x`` and ``s_y``.
+    (:func:`calibration.spread.estimate_spread_arms`) each module's sideways offset ``s_y``
+    on its bone.
     ``leverarms`` in H (``estimate_leverarms`` with mounts), usable; ``prior``: the
     measurement-based geometry; ``joint_angles`` (20,) rad of the rigid pose (default zero:
     fingers straight and together); ``prior_positions`` (6, 3) m the sensors' positions on
@@ -376,14 +376,13 @@ def fit_geometry(
                    lay.names.index(f"sensor.{mod}.z")]  # fmt: skip
             cov = flex_arms.cov[c] + np.eye(3) * sd.model_floor_m**2
             flex_obs.append((idx, v, np.linalg.inv(np.linalg.cholesky(cov))))
-    spread_obs = []  # (bone 0, sensor x, sensor y indices, observed (2,), whitening)
+    spread_obs = []  # (sensor y index, observed m, sd m): the sideways offset only (the
+    # spread's lever along x, through the small centripetal term, is weaker than the flex's)
     if spread_arms is not None:
         for c, v in spread_arms.values.items():
             mod = MODULE_NAMES[1 + CHAINS.index(c)]
-            idx = (lay.names.index(f"bone.{c}.0"), lay.names.index(f"sensor.{mod}.x"),
-                   lay.names.index(f"sensor.{mod}.y"))  # fmt: skip
-            cov = spread_arms.cov[c] + np.eye(2) * sd.model_floor_m**2
-            spread_obs.append((idx, v, np.linalg.inv(np.linalg.cholesky(cov))))
+            s_y = float(np.sqrt(spread_arms.cov[c][1, 1] + sd.model_floor_m**2))
+            spread_obs.append((lay.names.index(f"sensor.{mod}.y"), float(v[1]), s_y))
 
     def residuals(x: np.ndarray) -> np.ndarray:
         d = predict(x)
@@ -391,7 +390,7 @@ def fit_geometry(
         out += [wmat[j] @ (d[j - 1] - leverarms.positions[j]) for j in use]
         out.append(np.array([(length_of(x, w) - v) / s for w, v, s in lengths]))
         out += [wf @ (x[idx] - v) for idx, v, wf in flex_obs]
-        out += [ws @ (np.array([x[i0] + x[ix], x[iy]]) - v) for (i0, ix, iy), v, ws in spread_obs]
+        out.append(np.array([(x[i] - v) / s for i, v, s in spread_obs]))
         return np.concatenate(out)
 
     sol = scipy.optimize.least_squares(residuals, x0, method="lm", x_scale=lay.sd)

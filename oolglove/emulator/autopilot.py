@@ -182,7 +182,7 @@ def script(side: str = "right", timing: str = "normal", faults=(), seed: int = 0
         if pose == "flex":  # curls within the take's own seconds, then the spread
             own, sp = collect["flex"], collect["spread"]
             h = still_s + own + SPREAD_LEAD_S + sp + (0.8 if fast else 2.0)
-            flex = (still_s + 0.2, own - 0.4)
+            flex = (still_s, own + 0.2)  # curling up to the mark (the flex fit wants it)
             spread = (still_s + own + 0.35, SPREAD_LEAD_S + sp - 0.1)
             steps.append(Step(pose, target, move(), h, flex=flex, spread=spread, take=pose))
         else:
