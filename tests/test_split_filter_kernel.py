@@ -204,3 +204,15 @@ def test_share_and_limits_hold(recorded_inputs):
     out = _fresh(filt).run(*args)
     m = (out - th0)[ok] / np.where(np.abs(u[ok]) > 1e-9, u[ok], 1.0)
     assert np.all(np.abs(m) <= PARAMS.max_share_change + 1e-12)
+
+
+def test_a_straight_finger_keeps_the_priors_split(recorded_inputs):
+    """The deviation is a share of the flexion sum: whatever the state, u = 0 gives th0."""
+    filt, args = recorded_inputs
+    f = _fresh(filt)
+    f.run(*(a[:300] for a in args))
+    f.x[:, 0] = 0.4  # a large share deviation
+    straight = [a[300:310].copy() for a in args]
+    straight[4][:] = 0.0  # beta: every chain straight
+    out = f.run(*straight)
+    assert np.array_equal(out, straight[7])
