@@ -57,6 +57,16 @@ def screenshot(url: str, out: Path, size=(900, 600), wait_ms: int = 6000, *, att
     raise AssertionError(f"chromium wrote no screenshot of {url}: " + "; ".join(errors))
 
 
-def pixels_near(image: np.ndarray, rgb, tol: int = 40) -> np.ndarray:
-    """Boolean mask of the pixels within ``tol`` of ``rgb`` in every channel."""
-    return (np.abs(image.astype(int) - np.asarray(rgb)) <= tol).all(axis=-1)
+def pixels_of_colour(image: np.ndarray, rgb, min_share: float = 0.15,
+                     min_cos: float = 0.985) -> np.ndarray:  # fmt: skip
+    """Boolean mask of the pixels that show ``rgb`` blended over a white background: their
+    distance from white points the way rgb's does (cosine >= ``min_cos``), with at least
+    ``min_share`` of rgb's strength. Chromium builds differ in how much they blend small
+    anti-aliased points (156.0.8078.159 draws the viewer's spheres at 20-45 % strength,
+    .149 at full), so a test must not ask for the exact colour; grey and white (the grid,
+    the panels) and the other chain colours stay out."""
+    d = 255.0 - image.astype(float)
+    r = 255.0 - np.asarray(rgb, float)
+    along = d @ r
+    norm = np.linalg.norm(d, axis=-1) * np.linalg.norm(r)
+    return (along >= min_cos * norm) & (along >= min_share * (r @ r)) & (norm > 0)

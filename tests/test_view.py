@@ -19,7 +19,7 @@ from oolglove.record.format import PROFILE
 from oolglove.record.reader import RecordingError
 from oolglove.view import BusFeed, HandViewer, RecordingFeed
 from oolglove.view.scene import CHAIN_RGB, bone_colors, keypoint_colors, slot_position
-from tests.browser import needs_chromium, pixels_near, screenshot
+from tests.browser import needs_chromium, pixels_of_colour, screenshot
 from tests.bus_fixtures import free_port, session_pair, wait_for
 
 
@@ -60,7 +60,7 @@ def _both_hands_drawn(shot: np.ndarray) -> dict:
     w = scene.shape[1]
     counts = {}
     for chain, rgb in CHAIN_RGB.items():
-        mask = pixels_near(scene, rgb)
+        mask = pixels_of_colour(scene, rgb)
         counts[chain] = (int(mask[:, : w // 2].sum()), int(mask[:, w // 2 :].sum()))
     return counts
 
