@@ -180,9 +180,12 @@ def script(side: str = "right", timing: str = "normal", faults=(), seed: int = 0
             steps.append(Step("skip-lift", rotations.multiply(previous, lifted), move(), 0.1))
             steps.append(Step(pose, previous, move(), hold(pose), take=pose))
         if pose == "flex":  # curls within the take's own seconds, then the spread
+            # the curls start just after the take does and go on to its mark: the flex fit
+            # takes the starting flexion from the first still samples, and curls that stop
+            # well inside the take biased its first bones by 2-4 mm
             own, sp = collect["flex"], collect["spread"]
             h = still_s + own + SPREAD_LEAD_S + sp + (0.8 if fast else 2.0)
-            flex = (still_s, own + 0.2)  # curling up to the mark (the flex fit wants it)
+            flex = (still_s + 0.25, own)
             spread = (still_s + own + 0.35, SPREAD_LEAD_S + sp - 0.1)
             steps.append(Step(pose, target, move(), h, flex=flex, spread=spread, take=pose))
         else:
