@@ -1,4 +1,7 @@
-"""Compiled forward kinematics and capsule distances of a retargeter's hand (numba kernels).
+"""The retargeter's per-frame numerics as numba kernels: the hand's forward kinematics and
+capsule distances (`HandKinematics`), and the small-array arithmetic around the QP
+(`check_frame`, `chain_bones`, `chain_targets`, `human_angles`, `pinch_blends`,
+`tip_errors`: each the numpy it replaced, tested against it).
 
 The per-frame solve needs, besides placo's QP, a few geometric quantities of the current pose:
 the fingertips' positions (the tip errors), the rotations of the vector tasks' first frames
