@@ -24,7 +24,8 @@ from oolglove.solver import kernel
 from oolglove.solver.chains import angles_from, decompose, flexion_sum
 from oolglove.solver.heading import HeadingFilter, HeadingParams, correct, evidence
 from oolglove.solver.solve import HandSolver
-from oolglove.solver.split import SplitEstimator
+from oolglove.solver.split import SplitEstimator, SplitParams
+from oolglove.solver.split_filter import SplitFilter
 from oolglove.tracker import TrackerParams
 
 
@@ -64,7 +65,8 @@ def reference_solve(setup, t, q_WS, accel, ok, solved, q_sensor_seg):
         fx, fy = f_W[:, 1:, 0].copy(), f_W[:, 1:, 1].copy()
         f_W[:, 1:, 0] = cd * fx + sd * fy
         f_W[:, 1:, 1] = cd * fy - sd * fx
-        split = SplitEstimator(c, kin, setup.r_sensor, setup.p_hand_sensor, setup.split)
+        cls = SplitFilter if setup.split.method == "filter" else SplitEstimator
+        split = cls(c, kin, setup.r_sensor, setup.p_hand_sensor, setup.split)
         flex1 = split.run(t[rows], R_Wseg[rows, 0], R_rel, abd * c.abd_sign, beta, f_W,
                           ok[rows, 1:] & (c.bone == 1), f1)  # fmt: skip
     q = np.zeros((n, 20))
@@ -102,7 +104,8 @@ class _Capture(HandSolver):
 
 
 PARAMS = {
-    "default": TrackerParams(),
+    "default": TrackerParams(),  # the window split
+    "split-filter": TrackerParams(split=SplitParams(method="filter")),
     "fixed-split": TrackerParams(estimate_split=False),
     "mount-yaw": TrackerParams(heading=HeadingParams(mount_sigma=0.07)),
     "no-heading": TrackerParams(heading_correction=False),

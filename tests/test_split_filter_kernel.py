@@ -12,7 +12,9 @@ import pytest
 
 from oolglove import HandTracker
 from oolglove.sim import Simulator
+from oolglove.solver import kernel
 from oolglove.solver import split_filter as sf
+from oolglove.solver.solve import HandSolver
 from oolglove.solver.split import SplitParams
 from oolglove.tracker import TrackerParams
 
@@ -55,7 +57,7 @@ class NumpyReference:
         a, ar = np.exp(-dt / p.tau), np.exp(-dt / p.rate_tau)
         F = np.eye(6)
         F[:3, :3] = [[a, dt, 0.5 * dt * dt], [0.0, ar, dt], [0.0, 0.0, ar]]
-        F[3:, 3:] *= np.exp(-dt / getattr(p, "offset_tau", sf.OFFSET_TAU))
+        F[3:, 3:] *= np.exp(-dt / p.offset_tau)
         Q = np.zeros((6, 6))
         Q[:3, :3] = p.jerk * np.array([[dt**5 / 20, dt**4 / 8, dt**3 / 6],
                                         [dt**4 / 8, dt**3 / 3, dt**2 / 2],
@@ -140,8 +142,8 @@ class NumpyReference:
 
 @pytest.fixture(scope="module")
 def recorded_inputs():
-    """The arguments of every `SplitFilter.run` call of a tracker session (grasp motion,
-    the index module missing for 0.2 s, a 0.1 s gap), and the filter."""
+    """The split filter's inputs in a tracker session (grasp motion, the index module
+    missing for 0.2 s, a 0.1 s gap), as `SplitFilter.run` takes them, and a filter."""
     r = Simulator(preset="manipulate", hand_motion="free", imu="bmi270", seed=5).run(6.0)
     t, accel, gyro = r.t.copy(), r.accel.copy(), r.gyro.copy()
     present = np.ones(accel.shape[:2], bool)
@@ -151,20 +153,30 @@ def recorded_inputs():
     t, accel, gyro, present = t[keep], accel[keep], gyro[keep], present[keep]
     tracker = HandTracker(r.true_profile, TrackerParams(split=PARAMS))
     calls = []
-    orig = sf.SplitFilter.run
+    orig = HandSolver.step
 
     def spy(self, *args):
-        calls.append((self, [np.array(a, copy=True) for a in args]))
+        if args[0].shape[0]:
+            calls.append([np.array(a, copy=True) for a in args])
         return orig(self, *args)
 
-    sf.SplitFilter.run = spy
+    HandSolver.step = spy
     try:
         tracker.process(t, accel, gyro, present)
     finally:
-        sf.SplitFilter.run = orig
+        HandSolver.step = orig
     assert len(calls) == 1
-    filt, args = calls[0]
-    return filt, args
+    # the filter's inputs: the solve kernel's first stage on the same frames, solved rows
+    t, q_WS, a, ok, solved, _, R_sensor_seg = calls[0]
+    fresh = HandSolver(tracker._solver_setup)
+    k, c = fresh._k, tracker._solver_setup.chains
+    R_WH, R_rel, abd, beta, _, f1, _, f_W, _ = kernel.prepare(
+        t, q_WS, a, ok, solved, k.C, k.G, k.P, R_sensor_seg, k.knots, k.coef, fresh.state
+    )
+    rows = np.flatnonzero(solved)
+    args = [t[rows], R_WH[rows], R_rel[rows], abd[rows] * c.abd_sign, beta[rows], f_W[rows],
+            ok[rows, 1:] & (c.bone == 1), f1[rows]]  # fmt: skip
+    return fresh._filter, args
 
 
 def _fresh(filt):

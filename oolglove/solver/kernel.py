@@ -9,9 +9,9 @@ frame after the other in one loop, so `HandTracker.update` (one frame) and
    an update is due, then the corrected chain bones in H;
 3. decomposition into abduction and flexion sum (`oolglove.solver.chains`), and the
    coupling curves (`oolglove.hand.coupling.Curves`) at the sum;
-4. the lever-arm split (`oolglove.solver.split`, the windowed least squares: its rows and
-   exponentially weighted sums), or none, or an outside estimator between `prepare` and
-   `finish` (the split filter);
+4. the lever-arm split: the per-chain EKF (`oolglove.solver.split_filter`, its compiled
+   loop), or the windowed least squares (`oolglove.solver.split`: its rows and exponentially
+   weighted sums), or none (the coupling alone);
 5. joint angles within the limits, held for missing chains; forward kinematics (21
    keypoints in H, `oolglove.hand.kinematics.frame_keypoints`, the one keypoint kernel).
 
@@ -32,6 +32,7 @@ import numpy as np
 
 from oolglove._jit import njit
 from oolglove.hand.kinematics import frame_keypoints
+from oolglove.solver.split_filter import _filter_frames
 
 # ---------------------------------------------------------------- layouts (flat arrays)
 # chain constants C_CH (5, 10): one row per chain
@@ -45,6 +46,8 @@ P_HEADING, P_PERIOD, P_DRIFT, P_MOUNT, P_MOUNT_DRIFT, P_TWIST = 0, 1, 2, 3, 4, 5
 P_ABD_PRIOR, P_ABD_SIGMA, P_THUMB_ABD_SIGMA, P_MIN_SLOPE, P_GATE = 6, 7, 8, 9, 10
 P_SPLIT, P_WINDOW, P_RIDGE, P_MAX_SHARE, P_MAX_DT = 11, 12, 13, 14, 15
 N_P = 16
+# P[P_SPLIT]: which split
+SPLIT_NONE, SPLIT_WINDOW, SPLIT_FILTER = 0.0, 1.0, 2.0
 # state S (flat)
 S_HEAD = 0  # (5, 5): delta, psi, p_dd, p_dp, p_pp per chain
 S_T_LAST = 25  # last heading update time, s (nan: none yet)
@@ -444,15 +447,45 @@ def hand_orientation(q_WS0, q_sensor_seg0, solved, S):
 
 
 @njit
+def filter_split(t, solved, R_WH, R_rel, abd, beta, f_W, ok, f1, C, geo, hist, n_hist, x, Pf,
+                 t_state, prm, lims):  # fmt: skip
+    """First flexions (n, 5) rad of the split filter (`split_filter._filter_frames`, its state
+    in the arrays after ``C``) for the solved frames (NaN elsewhere)."""
+    n = t.shape[0]
+    out = np.full((n, 5), np.nan)
+    rows = np.flatnonzero(solved)
+    m = rows.shape[0]
+    if m == 0:
+        return out
+    sa = np.empty((m, 5))
+    valid = np.empty((m, 5), np.bool_)
+    for j in range(m):
+        k = rows[j]
+        for c in range(5):
+            sa[j, c] = abd[k, c] * C[c, CH_ABD_SIGN]
+            valid[j, c] = ok[k, c + 1] and C[c, CH_SPLIT] > 0
+    got = np.empty((m, 5))
+    _filter_frames(t[rows], R_WH[rows], R_rel[rows], sa, beta[rows], f_W[rows], valid,
+                   f1[rows], geo, hist, n_hist, x, Pf, t_state, prm, lims, got)  # fmt: skip
+    for j in range(m):
+        out[rows[j]] = got[j]
+    return out
+
+
+@njit
 def solve(t, q_WS, accel, ok, solved, C, G, P, R_sensor_seg, q_sensor_seg0, knots, coef,
-          jlo, jhi, S):  # fmt: skip
-    """The whole solve of n frames in one call (the split: the window or none, P[P_SPLIT]):
-    joint angles (n, 20) rad, heading corrections (n, 5) rad, keypoints (n, 21, 3) m in H,
-    hand orientation q_WH (n, 4)."""
+          jlo, jhi, S, geo, hist, n_hist, x, Pf, t_state, prm, lims):  # fmt: skip
+    """The whole solve of n frames in one call: joint angles (n, 20) rad, heading corrections
+    (n, 5) rad, keypoints (n, 21, 3) m in H, hand orientation q_WH (n, 4). The split is
+    P[P_SPLIT]'s; the arrays after S are the split filter's (`SplitFilter.kernel_state`;
+    placeholders for the other splits)."""
     R_WH, R_rel, abd, beta, u, f1, f3, f_W, delta = prepare(
         t, q_WS, accel, ok, solved, C, G, P, R_sensor_seg, knots, coef, S
     )
-    if P[P_SPLIT] > 0:
+    if P[P_SPLIT] == SPLIT_FILTER:
+        flex1 = filter_split(t, solved, R_WH, R_rel, abd, beta, f_W, ok, f1, C, geo, hist,
+                             n_hist, x, Pf, t_state, prm, lims)  # fmt: skip
+    elif P[P_SPLIT] == SPLIT_WINDOW:
         flex1 = window_split(t, solved, R_WH, R_rel, abd, beta, f_W, ok, f1, C, G, P, S)
     else:
         flex1 = np.full(abd.shape, np.nan)

@@ -10,7 +10,7 @@ result. Per frame:
    the filter's own update times;
 2. chain bones in H, corrected, decomposed into abduction and flexion sum (`solver.chains`);
 3. the unseen joints from the coupling (the learned prior or the fixed split), corrected by
-   the lever-arm split estimator (`solver.split`, compiled; or `solver.split_filter`);
+   the lever-arm split (the filter of `solver.split_filter`, or `solver.split`'s window);
 4. missing chains hold their last joint angles; frames without the hand module hold all;
 5. forward kinematics to the 21 keypoints in H (`hand.kinematics`).
 
@@ -90,9 +90,11 @@ def _pack(setup: SolverSetup) -> _Packed:
             h.abd_prior, h.abd_sigma, h.thumb_abd_sigma, h.min_slope, h.gate]  # fmt: skip
     s = setup.split
     if s is not None and s.method == "window":
-        P[K.P_SPLIT] = 1.0
+        P[K.P_SPLIT] = K.SPLIT_WINDOW
         P[[K.P_WINDOW, K.P_RIDGE, K.P_MAX_SHARE, K.P_MAX_DT]] = [
             s.window, s.ridge, s.max_share_change, s.max_dt]  # fmt: skip
+    elif s is not None:
+        P[K.P_SPLIT] = K.SPLIT_FILTER
     curves = c.curves
     return _Packed(C, G, P, np.ascontiguousarray(curves.knots),
                    np.ascontiguousarray(curves.coef))  # fmt: skip
@@ -104,10 +106,12 @@ class HandSolver:
     def __init__(self, setup: SolverSetup) -> None:
         self.setup = setup
         self._k = _pack(setup)
-        self._filter = None
-        if setup.split is not None and setup.split.method == "filter":
-            self._filter = SplitFilter(setup.chains, setup.kinematics, setup.r_sensor,
-                                       setup.p_hand_sensor, setup.split)  # fmt: skip
+        # the split filter's state; with another split, unused placeholders of the same types
+        # (so the solve kernel has one compiled version)
+        s = setup.split
+        params = s if s is not None and s.method == "filter" else SplitParams()
+        self._filter = SplitFilter(setup.chains, setup.kinematics, setup.r_sensor,
+                                   setup.p_hand_sensor, params)  # fmt: skip
         self.reset()
         self._warm_up()
 
@@ -128,8 +132,8 @@ class HandSolver:
         head = S[K.S_HEAD : K.S_HEAD + 25].reshape(5, 5)
         head[:, 2:] = [h.initial_sigma**2 + m2, -m2, m2]
         self.state = S
-        if self._filter is not None:
-            self._filter.reset()
+        self._filter.reset()
+        self._filter_state = self._filter.kernel_state()
 
     @property
     def q(self) -> np.ndarray:
@@ -165,25 +169,9 @@ class HandSolver:
             _exact(R_sensor_seg, np.float64),
             _exact(q_sensor_seg, np.float64),
         )
-        if self._filter is None:
-            q, delta, kp, q_WH = K.solve(t, *args, k.C, k.G, k.P, R_sensor_seg,
-                                         q_sensor_seg[0], k.knots, k.coef, JOINT_LOWER,
-                                         JOINT_UPPER, S)  # fmt: skip
-        else:
-            R_WH, R_rel, abd, beta, u, f1, f3, f_W, delta = K.prepare(
-                t, *args, k.C, k.G, k.P, R_sensor_seg, k.knots, k.coef, S
-            )
-            flex1 = np.full(abd.shape, np.nan)
-            rows = np.flatnonzero(solved)
-            if rows.size:
-                c = self.setup.chains
-                valid = ok[rows, 1:] & (c.bone == 1)
-                flex1[rows] = self._filter.run(t[rows], R_WH[rows], R_rel[rows],
-                                               abd[rows] * c.abd_sign, beta[rows], f_W[rows],
-                                               valid, f1[rows])  # fmt: skip
-            q, kp = K.finish(solved, ok, abd, u, f1, f3, flex1, k.C, k.G, JOINT_LOWER,
-                             JOINT_UPPER, S)  # fmt: skip
-            q_WH = K.hand_orientation(args[0][:, 0], q_sensor_seg[0], solved, S)
+        q, delta, kp, q_WH = K.solve(t, *args, k.C, k.G, k.P, R_sensor_seg, q_sensor_seg[0],
+                                     k.knots, k.coef, JOINT_LOWER, JOINT_UPPER, S,
+                                     *self._filter_state)  # fmt: skip
         return {"joint_angles": q, "heading_offsets": delta, "keypoints": kp,
                 "hand_orientation": q_WH}  # fmt: skip
 

@@ -50,17 +50,25 @@ class SplitParams:
     max_share_change: bound of |dm|, the change of the first flexion's share of u from the
         prior's. Default 0.5 (hook grasps need ~0.45; real recordings never reached 0.3).
     max_dt: frame intervals above this (s) break the second difference. Default 0.05.
-    method: ``"window"`` (default): this module's windowed least squares; ``"filter"``: the
-        per-chain extended Kalman filter of `oolglove.solver.split_filter` (the split's rate
-        and acceleration modelled; better on real grasps, slower: a Python loop per frame).
-    jerk, tau, rate_tau, offset_rw, accel_sd, min_rate: the filter's settings
-        (`oolglove.solver.split_filter`): white jerk of the first flexion's deviation,
-        rad^2/s^5 per s (default 1e4); the deviation's leak toward the prior, s (3); its rate's
-        and acceleration's leak toward 0, s (0.3); random walk of the relative-acceleration
-        offset, (m/s^2)^2 per s (1e-4); measurement noise, m/s^2 per axis (0.1); the chain's
-        bone rotation rate (rad/s, relative to W) below which the filter does not update
-        (0.5: a still chain cannot tell a split from an offset). Chosen on
-        tools/bench_realmotion.py and the simulator's still and grasp sessions.
+    method: ``"window"`` (default): this module's windowed least squares (one share per
+        0.5 s window); ``"filter"``: the per-chain extended Kalman filter of
+        `oolglove.solver.split_filter` (the split's rate and acceleration modelled, the share
+        free to change within a grasp). Neither is better everywhere (docs/tracker.md): on
+        real recorded motion (tools/bench_realmotion.py, cross-validated) the filter gave
+        fingertip / pinch RMS 6.8 / 4.8 mm against the window's 9.2 / 6.1, and no recording
+        worse than the fixed coupling (the window: one); on the simulator's model-consistent
+        sessions (tools/bench_tracker.py (a), ideal sensors) it strays from an exact prior by
+        0.8-1.6 mm mean where the window stays within 0.2-0.5 mm.
+    jerk, tau, rate_tau, offset_rw, accel_sd, min_rate, offset_tau: the filter's settings
+        (`oolglove.solver.split_filter`): white jerk of the share deviation, 1/s^5 per s
+        (default 3e4); the deviation's decay toward the prior, s (3); its rate's and
+        acceleration's decay toward 0, s (0.15); the relative-acceleration offset's driving
+        noise, (m/s^2)^2 per s (0.0167), and its decay toward 0, s (0.3: the fusion's
+        orientation errors leak gravity that changes with the motion); measurement noise,
+        m/s^2 per axis (0.15); the chain's bone rotation rate (rad/s, relative to W) below
+        which the filter does not update (0.5: a still chain cannot tell a split from an
+        offset). Chosen on tools/bench_realmotion.py together with the simulator's
+        scenarios (tools/bench_tracker.py), the same settings for both (docs/tracker.md).
     """
 
     window: int = 100
@@ -68,17 +76,27 @@ class SplitParams:
     max_share_change: float = 0.5
     max_dt: float = 0.05
     method: str = "window"
-    jerk: float = 1e4
+    jerk: float = 3e4
     tau: float = 3.0
-    rate_tau: float = 0.3
-    offset_rw: float = 1e-4
-    accel_sd: float = 0.1
+    rate_tau: float = 0.15
+    offset_rw: float = 0.0167
+    accel_sd: float = 0.15
     min_rate: float = 0.5
+    offset_tau: float = 0.3
 
     def __post_init__(self) -> None:
         if self.method not in ("window", "filter"):
             raise ValueError(f"method: expected 'window' or 'filter', got {self.method!r}")
-        for name in ("jerk", "tau", "rate_tau", "offset_rw", "accel_sd", "max_dt", "min_rate"):
+        for name in (
+            "jerk",
+            "tau",
+            "rate_tau",
+            "offset_rw",
+            "accel_sd",
+            "max_dt",
+            "min_rate",
+            "offset_tau",
+        ):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: expected a positive number, got {v!r}")

@@ -1,4 +1,5 @@
-"""MCP/PIP split from the lever arm by a per-chain extended Kalman filter (opt-in).
+"""MCP/PIP split from the lever arm by a per-chain extended Kalman filter (opt-in:
+``SplitParams(method="filter")``).
 
 `oolglove.solver.split` fits a share correction that it holds constant over a 0.5 s window.
 On real grasps the split changes faster than that, and the relative acceleration it explains
@@ -18,7 +19,7 @@ radians let spread and abduction motion push straight fingers into a hyperextend
 process model is a constant-acceleration model with white jerk (``jerk``, 1/s^5 per s) whose
 deviation decays toward 0 (the prior) with time constant ``tau`` s and its rate and
 acceleration with ``rate_tau`` (factors exp(-dt/tau)), and an offset that decays toward 0
-with time constant ``offset_tau`` (`OFFSET_TAU`, 0.3 s) driven by white noise ``offset_rw``
+with time constant ``offset_tau`` (0.3 s) driven by white noise ``offset_rw``
 ((m/s^2)^2 per s; stationary sd ``sqrt(offset_rw offset_tau / 2)``): coloured measurement
 noise, so that the filter does not take correlated orientation errors for a split. The
 measurement is the chain sensor's acceleration relative to the hand sensor's, both rotated
@@ -56,12 +57,6 @@ import numpy as np
 from oolglove._jit import njit
 from oolglove.hand.limits import JOINT_LOWER, JOINT_UPPER
 from oolglove.solver.chains import ChainSetup
-
-#: Time constant (s) of the relative-acceleration offset's decay toward 0, used while
-#: `SplitParams` has no ``offset_tau`` field (the orientation errors it stands for change
-#: with the motion: a random walk, the limit of an infinite time constant, let the MCP share
-#: absorb them; tools/bench_tracker.py (a) 1.20 -> 0.85 mm with the same real-motion figures).
-OFFSET_TAU = 0.3
 
 #: Columns of a frame's record per chain (`_filter_frames`' ``hist``).
 _T, _A, _M, _TH0, _Y, _U, _OK, _NCOL = 0, 1, 4, 13, 14, 17, 18, 19
@@ -303,9 +298,8 @@ class SplitFilter:
         lo, hi = JOINT_LOWER.reshape(5, 4), JOINT_UPPER.reshape(5, 4)
         self._lims = np.ascontiguousarray(np.stack([lo[:, 0], hi[:, 0], lo[:, 2], hi[:, 2]]))
         p = params
-        offset_tau = getattr(p, "offset_tau", OFFSET_TAU)
         self._prm = np.array([p.jerk, p.tau, p.rate_tau, p.offset_rw, p.accel_sd, p.min_rate,
-                              p.max_dt, p.max_share_change, offset_tau], float)  # fmt: skip
+                              p.max_dt, p.max_share_change, p.offset_tau], float)  # fmt: skip
         self.reset()
 
     def reset(self) -> None:
@@ -314,6 +308,12 @@ class SplitFilter:
         self._hist = np.zeros((3, 5, _NCOL))  # the records of the last three frames
         self._n_hist = np.zeros(1, np.int64)
         self._t_state = np.array([np.nan])  # time of the state (the centre of its last update)
+
+    def kernel_state(self) -> tuple:
+        """The arrays `_filter_frames` takes after its frame arguments (constants, then the
+        state it updates in place), for the solve kernel (`oolglove.solver.kernel`)."""
+        return (self._geo, self._hist, self._n_hist, self.x, self.P, self._t_state, self._prm,
+                self._lims)  # fmt: skip
 
     def run(self, t, R_WH, R_rel, sa, beta, f_W, valid, th0) -> np.ndarray:
         """First flexions (n, 5) rad for n new frames (arguments as `SplitEstimator.run`)."""
