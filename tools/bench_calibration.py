@@ -27,13 +27,12 @@ s each, realistic coupling variation, free whole-hand motion) and on the real-mo
 benchmark (recorded hand motion from ../shared/data/handmotion through
 `oolglove.sim.recorded`, the recording's fitted hand as the true geometry, the drawn mounts
 and sensors), and the ratio estimated / true. Columns: ``estimated`` the wizard's profile
-(the shake's lever arms and the flex take's accelerations), ``measured`` the same session's
-geometry from the ruler measurements alone, ``lever`` the lever arms without the flex
-accelerations, ``est+tg`` the estimated sensors and mounts on the true geometry (what the
-geometry estimate costs), each with its ratio to ``true``. The first table's ``mcp_mm`` and
-``sensor_mm`` are the MCP + thumb CMC and the sensor position rms errors (3-D), ``m_*`` the
-same for the measured-only geometry. The wizard's flex take ends with the spread
-(`calibration.spread`), which every estimate but ``measured`` uses.
+(the shake's lever arms, the flex take's accelerations and its spread), ``measured`` the
+same session's geometry from the ruler measurements alone, ``no-spr`` the same session
+without its spread (`calibration.spread`), ``est+tg`` the estimated sensors and mounts on
+the true geometry (what the geometry estimate costs), each with its ratio to ``true``. The
+first table's ``mcp_mm`` and ``sensor_mm`` are the MCP + thumb CMC and the sensor position
+rms errors (3-D), ``m_*`` the same for the measured-only geometry.
 
 ``--decompose``: on the simulator scenarios, the ratio with one group of the estimated
 profile's quantities set to the truth (`GROUPS`, :func:`with_truth`): what each costs.
@@ -134,10 +133,11 @@ def measured_only(res) -> CalibrationProfile | None:
     return profile
 
 
-def lever_only(res) -> CalibrationProfile | None:
-    """The same session re-estimated with the shake's lever arms but without the flex
-    take's accelerations (``flexarm=False``: the first version of the lever-arm geometry)."""
-    profile, _ = estimate_profile(res.session, accel_bias_only=True, flexarm=False)
+def no_spread(res) -> CalibrationProfile | None:
+    """The same session re-estimated without its spread (the flex take's second part,
+    `calibration.spread`): what the spread brings, on the same tracker and session."""
+    segs = [seg for seg in res.session.segments if seg.name != "spread"]
+    profile, _ = estimate_profile(replace(res.session, segments=segs), accel_bias_only=True)
     return profile
 
 
@@ -383,8 +383,8 @@ def _tracker_row(est, meas, lever, true, r) -> dict[str, float]:
             "r_meas": km / kt, "r_lever": kl / kt, "r_tg": kh / kt}  # fmt: skip
 
 
-_TRACKER_HEAD = (f"{'estimated':>9} {'measured':>9} {'lever':>7} {'true':>7} {'est+tg':>7} "
-                 f"{'ratio':>7} {'meas.r':>7} {'lever.r':>7} {'tg.r':>7}")  # fmt: skip
+_TRACKER_HEAD = (f"{'estimated':>9} {'measured':>9} {'no-spr':>7} {'true':>7} {'est+tg':>7} "
+                 f"{'ratio':>7} {'meas.r':>7} {'nospr.r':>7} {'tg.r':>7}")  # fmt: skip
 
 
 def _tracker_line(row: dict[str, float]) -> str:
@@ -399,7 +399,7 @@ def _ratio_summary(name: str, rows: list[dict[str, float]]) -> str:
         return f"{v.mean():.3f} (max {v.max():.3f})"
 
     return (f"{name}: mean ratio estimated / true {stat('r_est')}; measured-only geometry "
-            f"{stat('r_meas')}; lever arms without the flex {stat('r_lever')}; est+tg / true "
+            f"{stat('r_meas')}; without the spread {stat('r_lever')}; est+tg / true "
             f"{stat('r_tg')}")  # fmt: skip
 
 
@@ -497,7 +497,7 @@ def main() -> None:
                  m_sens_mm=m["sensor_mm"],
                  bone_f_mm=profile_errors(fingers, true)["bone_mm"])  # fmt: skip
         rows.append([e[k] for k in keys])
-        done.append((seed, res.profile, meas, lever_only(res), true))
+        done.append((seed, res.profile, meas, no_spread(res), true))
         worst = MODULE_NAMES[int(e["mount_module"])]
         print(f"{seed:>4} {'yes':>5} {len(res.takes):>5} "
               + " ".join(f"{e[k]:>9.3f}" for k in keys) + f"  worst mount: {worst}")  # fmt: skip
@@ -545,7 +545,7 @@ def main() -> None:
             est, meas = res.profile, measured_only(res)
             e, m = profile_errors(est, true), profile_errors(meas, true)
             r = recorded_session(true, fit, seed, args.real_duration)
-            row = _tracker_row(est, meas, lever_only(res), true, r)
+            row = _tracker_row(est, meas, no_spread(res), true, r)
             real.append(row)
             print(f"{seed:>4} {fit.name[:24]:>24} {'yes':>5} {e['mount_deg']:>6.2f} "
                   f"{e['mcp_mm']:>5.1f} {m['mcp_mm']:>5.1f} " + _tracker_line(row))  # fmt: skip
