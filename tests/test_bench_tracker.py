@@ -147,7 +147,8 @@ def test_split_options_set_ours_and_reject_bad_fields():
 
     sp = bench.split_params("filter", "accel_sd=0.3, jerk=1e5,window=50")
     assert sp == SplitParams(method="filter", accel_sd=0.3, jerk=1e5, window=50)
-    assert bench.split_params("window") == SplitParams()
+    assert bench.split_params("window") == SplitParams(method="window")
+    assert bench.split_params("filter") == SplitParams()  # the default
     trackers = bench.variants(sp)
     assert trackers["ours"].split == sp
     assert trackers["fixed split"] == bench.VARIANTS["fixed split"]

@@ -14,6 +14,7 @@ from oolglove.hand import JOINT_NAMES, HandKinematics, within_limits
 from oolglove.sim.calibrated import CalibrationResidual, calibrated_profile
 from oolglove.sim.simulator import simulate
 from oolglove.solver.heading import HeadingParams
+from oolglove.solver.split import SplitParams
 from oolglove.tracker import TrackerInputError, TrackerParams, TrackerStatus
 
 TIPS = [4, 8, 12, 16, 20]
@@ -145,11 +146,17 @@ def test_recovers_simulated_truth_follow_model(grasp_session):
     assert rms[TIPS].mean() < 3.0, rms
 
 
-def test_ideal_imus_recover_truth_closely():
+@pytest.mark.parametrize(("method", "tol_mm"), [("window", 0.5), ("filter", 1.3)])
+def test_ideal_imus_recover_truth_closely(method, tol_mm):
+    """With ideal sensors on the model's own hand, the fusion, heading and decomposition
+    leave almost nothing: the window split stays within 0.5 mm; the default split filter,
+    which lets the share follow the lever arm, strays from the exact prior by about 1.1 mm
+    (docs/tracker.md, "The split filter")."""
     r = simulate("flex_extend", 10.0, realism="follow_model", imu="ideal", seed=4)
-    kp = HandTracker(r.true_profile).process(r.t, r.accel, r.gyro)
+    params = TrackerParams(split=SplitParams(method=method))
+    kp = HandTracker(r.true_profile, params).process(r.t, r.accel, r.gyro)
     rms = _rms_mm(kp, r.keypoints)
-    assert rms.mean() < 0.5, rms
+    assert rms.mean() < tol_mm, rms
 
 
 def test_heading_correction_beats_naive_on_drifting_session():
@@ -162,8 +169,8 @@ def test_heading_correction_beats_naive_on_drifting_session():
     )  # fmt: skip
     fusion = OrientationParams(motion_bias_estimation=False, rest_bias_estimation=False)
 
-    def run(**kw):
-        tracker = HandTracker(profile, TrackerParams(fusion=fusion, **kw))
+    def run(**kw):  # the fixed split on both sides: the heading correction's effect alone
+        tracker = HandTracker(profile, TrackerParams(fusion=fusion, estimate_split=False, **kw))
         return _rms_mm(tracker.process(r.t, r.accel, r.gyro), r.keypoints).mean()
 
     ours, naive = run(), run(heading_correction=False)
@@ -258,7 +265,7 @@ def test_profile_with_only_design_fields_tracks(tmp_path, grasp_session):
     path.write_text(json.dumps(minimal))
     profile = CalibrationProfile.load(path)
     rms = _rms_mm(HandTracker(profile).process(r.t, r.accel, r.gyro), r.keypoints)
-    assert rms.mean() < 2.0
+    assert rms.mean() < 2.5  # (2.2 mm with the default split filter, 1.6 with the window)
 
 
 def test_reset_restarts():
@@ -272,7 +279,9 @@ def test_reset_restarts():
 # Stated tolerances per scenario (8 s sessions, BMI270 model, calibrated sensors): mean
 # keypoint RMS and fingertip RMS in mm. (a) follow_model: the tracker's own geometry and
 # coupling; (b) realistic: geometry, mounts and coupling differ (see tools/bench_tracker.py).
-TOLERANCE_MM = {"follow_model": (1.5, 3.0), "realistic": (4.5, 6.5)}
+# (a)'s mean allows the default split filter's straying from the exact prior in the first
+# seconds (flex_extend: 1.6 mm over these 8 s; the window split: 0.5).
+TOLERANCE_MM = {"follow_model": (1.8, 3.0), "realistic": (4.5, 6.5)}
 
 
 @pytest.mark.parametrize("realism", ["follow_model", "realistic"])

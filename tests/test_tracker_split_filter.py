@@ -1,4 +1,4 @@
-"""The opt-in lever-arm split filter (`oolglove.solver.split_filter`): one frame at a time
+"""The lever-arm split filter (the default) (`oolglove.solver.split_filter`): one frame at a time
 equals a batch (missing modules, gaps), joint limits hold, it finds a split the prior gets
 wrong on a simulated hook grasp, and its settings are checked."""
 

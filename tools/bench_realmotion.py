@@ -18,11 +18,13 @@ the flat start), against the fitted model's keypoints:
   joint at any frame (deg; mostly an unseen DIP); sum max: the largest error of a chain's
   observed flexion sum MCP + PIP (deg; a wrap past 180 degrees would show here).
 
-Variants: ``tracker`` (defaults: learned coupling prior + lever-arm split), ``prior only``
-(the learned prior, no lever arm), ``fixed`` (fixed coupling MCP share 0.5, DIP = 2/3 PIP, with
-the lever arm: the tracker before the learned prior), ``split filter`` (the learned prior with
-the opt-in lever-arm filter, ``SplitParams(method="filter")``; ``--filter-set name=value,...``
-overrides its fields), and two oracle bounds from the true
+Variants: ``tracker`` (defaults: learned coupling prior + the lever-arm split filter),
+``prior only`` (the learned prior, no lever arm), ``fixed`` (fixed coupling MCP share 0.5,
+DIP = 2/3 PIP, with the windowed lever-arm split: the tracker before the learned prior, the
+baseline), ``split filter`` (the tracker's filter,
+``SplitParams(method="filter")``, whose fields ``--filter-set name=value,...`` overrides),
+``window split`` (the learned prior with the windowed lever-arm split,
+``SplitParams(method="window")``), and two oracle bounds from the true
 segment orientations: ``oracle fixed`` (fixed coupling) and ``oracle split`` (true MCP/PIP split,
 the unseen third flexion from the learned prior). Cross-validated: the prior used on recording
 k is fitted on the other recordings only.
@@ -208,10 +210,12 @@ def run_recording(k: int, fits, imu: str, seed: int, detail: dict | None = None,
     variants = {
         "tracker": TrackerParams(coupling_prior=prior),
         "prior only": TrackerParams(coupling_prior=prior, estimate_split=False),
-        "fixed": TrackerParams(coupling="fixed"),
+        # the baseline stays the tracker before the learned prior (its window split)
+        "fixed": TrackerParams(coupling="fixed", split=SplitParams(method="window")),
         "split filter": TrackerParams(
             coupling_prior=prior, split=filter_split or SplitParams(method="filter")
         ),
+        "window split": TrackerParams(coupling_prior=prior, split=SplitParams(method="window")),
     }
     for name, params in variants.items():
         st = HandTracker(profile, params).process_states(r.t, r.accel, r.gyro)
@@ -278,7 +282,7 @@ def main(argv=None) -> int:
         m = {key: np.mean([row[name][key] for row in table]) for key in table[0][name]}
         print(f"{'':22s} {name:13s} {m['tip']:7.2f} {m['mean']:8.2f} {m['pinch']:9.2f}"
               f" {m['worst']:10.1f} {m['max']:8.1f} {m['sum max']:8.1f}")  # fmt: skip
-    for variant in ("tracker", "split filter"):
+    for variant in ("tracker", "split filter", "window split"):
         worse = [f.name for f, row in zip(fits, table, strict=True)
                  if row[variant]["tip"] > row["fixed"]["tip"]]  # fmt: skip
         print(f"recordings where {variant} is worse than the fixed coupling: {worse or 'none'}")

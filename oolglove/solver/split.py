@@ -50,15 +50,15 @@ class SplitParams:
     max_share_change: bound of |dm|, the change of the first flexion's share of u from the
         prior's. Default 0.5 (hook grasps need ~0.45; real recordings never reached 0.3).
     max_dt: frame intervals above this (s) break the second difference. Default 0.05.
-    method: ``"window"`` (default): this module's windowed least squares (one share per
-        0.5 s window); ``"filter"``: the per-chain extended Kalman filter of
+    method: ``"filter"`` (default): the per-chain extended Kalman filter of
         `oolglove.solver.split_filter` (the split's rate and acceleration modelled, the share
-        free to change within a grasp). Neither is better everywhere (docs/tracker.md): on
-        real recorded motion (tools/bench_realmotion.py, cross-validated) the filter gave
-        fingertip / pinch RMS 6.8 / 4.8 mm against the window's 9.2 / 6.1, and no recording
-        worse than the fixed coupling (the window: one); on the simulator's model-consistent
-        sessions (tools/bench_tracker.py (a), ideal sensors) it strays from an exact prior by
-        0.8-1.6 mm mean where the window stays within 0.2-0.5 mm.
+        free to change within a grasp); ``"window"``: this module's windowed least squares
+        (one share per 0.5 s window). On real recorded motion (tools/bench_realmotion.py,
+        cross-validated) the filter gives fingertip / pinch RMS 6.8 / 4.8 mm against the
+        window's 9.2 / 6.1, and no recording worse than the fixed coupling (the window: one);
+        on the simulator's model-consistent sessions (tools/bench_tracker.py (a)) it strays
+        from the exact prior by 0.8 mm mean (worst preset 1.07; 1.0-1.1 over 10 minutes)
+        where the window stays within 0.2-0.5 mm (docs/tracker.md). Real hands come first.
     jerk, tau, rate_tau, offset_rw, accel_sd, min_rate, offset_tau: the filter's settings
         (`oolglove.solver.split_filter`): white jerk of the share deviation, 1/s^5 per s
         (default 3e4); the deviation's decay toward the prior, s (3); its rate's and
@@ -75,7 +75,7 @@ class SplitParams:
     ridge: float = 8.0
     max_share_change: float = 0.5
     max_dt: float = 0.05
-    method: str = "window"
+    method: str = "filter"
     jerk: float = 3e4
     tau: float = 3.0
     rate_tau: float = 0.15

@@ -1,5 +1,5 @@
-"""MCP/PIP split from the lever arm by a per-chain extended Kalman filter (opt-in:
-``SplitParams(method="filter")``).
+"""MCP/PIP split from the lever arm by a per-chain extended Kalman filter (the tracker's
+default, ``SplitParams(method="filter")``).
 
 `oolglove.solver.split` fits a share correction that it holds constant over a 0.5 s window.
 On real grasps the split changes faster than that, and the relative acceleration it explains
