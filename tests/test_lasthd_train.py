@@ -207,11 +207,13 @@ def test_sigterm_checkpoints_the_last_step_and_resume_stays_exact(data, tmp_path
     p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})  # fmt: skip
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not (
-            (out / "metrics.csv").is_file() and len(_rows(out / "metrics.csv")) >= 3
-        ):
+        # a loaded machine can take a minute or more to import torch and start training
+        deadline = time.monotonic() + 240
+        started = False
+        while time.monotonic() < deadline and p.poll() is None and not started:
+            started = (out / "metrics.csv").is_file() and len(_rows(out / "metrics.csv")) >= 3
             time.sleep(0.05)
+        assert started, "lasthd train wrote no 3 metric rows (it must be training when stopped)"
         p.send_signal(signal.SIGTERM)
         _, err = p.communicate(timeout=30)
     finally:
