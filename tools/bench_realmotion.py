@@ -58,26 +58,12 @@ from oolglove.solver.chains import ChainSetup, decompose, joint_angles
 from oolglove.solver.split import SplitParams
 from oolglove.tracker import TrackerParams
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling bench's option parser
+from bench_tracker import split_params
+
 DEFAULT_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "handmotion"
 TIPS = list(FINGERTIP_KEYPOINTS)
 FLEX = [i for i in range(20) if i % 4 != 1]  # every flexion joint (not the abductions)
-
-
-def split_params(method: str, overrides: str = "", option: str = "--split-set") -> SplitParams:
-    """SplitParams with ``method`` and ``overrides`` ("name=value,..."; numbers). Unknown
-    names and non-numbers are ValueErrors naming them (and ``option``)."""
-    kw: dict = {"method": method}
-    fields = set(SplitParams.__dataclass_fields__) - {"method"}
-    for item in filter(None, (x.strip() for x in overrides.split(","))):
-        name, sep, value = (x.strip() for x in item.partition("="))
-        if not sep or name not in fields:
-            raise ValueError(f"{option}: expected name=value with name one of "
-                             f"{sorted(fields)}, got {item!r}")  # fmt: skip
-        try:
-            kw[name] = int(value) if name == "window" else float(value)
-        except ValueError:
-            raise ValueError(f"{option}: {name}: expected a number, got {value!r}") from None
-    return SplitParams(**kw)
 
 
 def scores(kp, q, kp_true, q_true) -> dict:
