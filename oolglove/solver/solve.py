@@ -140,11 +140,6 @@ class HandSolver:
         """(20,) the last joint angles, rad."""
         return self.state[K.S_Q : K.S_Q + N_JOINTS].copy()
 
-    @property
-    def heading_rejected(self) -> int:
-        """Constraint measurements the heading filter gated out so far."""
-        return int(self.state[K.S_REJECTED])
-
     def step(self, t: np.ndarray, q_WS: np.ndarray, accel: np.ndarray, ok: np.ndarray,
              solved: np.ndarray, q_sensor_seg: np.ndarray,
              R_sensor_seg: np.ndarray) -> dict:  # fmt: skip
