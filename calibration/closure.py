@@ -29,7 +29,7 @@ import numpy as np
 
 from calibration.session import CalibrationError, Quality
 from oolglove.hand.kinematics import HandKinematics
-from oolglove.hand.names import CHAINS, N_JOINTS
+from oolglove.hand.names import CHAINS, FINGERTIP_KEYPOINTS, N_JOINTS
 from oolglove.profile import HandGeometry, ProfileError
 
 #: Fingers the thumb can touch (chain names).
@@ -65,12 +65,10 @@ class ClosureEstimate:
 
 
 def _tip_rows(kin: HandKinematics, q: np.ndarray, c: int) -> tuple[np.ndarray, np.ndarray]:
-    """(3, 3) bone directions of chain c (rows: bone j's direction in H) and the tip with
-    the kinematics' geometry."""
-    R = kin.chain_rotations(q)[c]  # (3 bones, 3, 3)
-    dirs = R[:, :, 0]
-    tip = kin.base[c] + (kin.lengths[c][:, None] * dirs).sum(0)
-    return dirs, tip
+    """(3, 3) bone directions of chain c (rows: bone j's direction in H) and its tip (m, H)
+    with the kinematics' geometry."""
+    dirs = kin.chain_rotations(q)[c][:, :, 0]  # (3 bones, 3)
+    return dirs, kin.keypoints(q)[FINGERTIP_KEYPOINTS[c]]
 
 
 def _pack(g: HandGeometry) -> np.ndarray:

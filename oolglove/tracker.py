@@ -193,8 +193,6 @@ class HandTracker:
         self._t_last: float | None = None
         self._t_start: float | None = None
         self._seq = 0
-        self._q_WH = rotations.IDENTITY.copy()
-        self._keypoints = self.kinematics.keypoints(self._solver.q)
 
     # ------------------------------------------------------------------ input handling
     def _check(self, t, accel, gyro, present, saturated, lead=None):
@@ -325,9 +323,9 @@ class HandTracker:
         return HandState(
             t=float(tt[0]),
             sequence=self._seq - 1,
-            keypoints=self._keypoints,
-            joint_angles=self._solver.q,
-            hand_orientation=self._q_WH,
+            keypoints=out["keypoints"][0],
+            joint_angles=out["joint_angles"][0],
+            hand_orientation=out["hand_orientation"][0],
             status=TrackerStatus(int(out["status"][0])),
             modules_present=ok[0],
             heading_offsets=out["heading_offsets"][0],
@@ -371,9 +369,6 @@ class HandTracker:
         out["status"] = self._status(tt, ok, sat, start)
         out["modules_present"] = ok
         self._seq += n
-        if n:
-            self._q_WH = out["hand_orientation"][-1]
-            self._keypoints = out["keypoints"][-1]
         return out
 
     def _status(self, t: np.ndarray, ok, sat, start: int) -> np.ndarray:
