@@ -11,10 +11,13 @@ parameters of an uninterrupted one (on the same device and process count).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -313,10 +316,11 @@ def _loop(cfg, opts, d, device, wrapped, model, optimizer, scheduler, mixture, s
             grad_norm = torch.nn.utils.clip_grad_norm_(wrapped.parameters(), t.grad_clip)
             lr = optimizer.param_groups[0]["lr"]
             updating = True
-            optimizer.step()
-            scheduler.step()
-            done = completed = step + 1
-            updating = False
+            with _interrupts_deferred():  # an interrupt here waits for the update to finish
+                optimizer.step()
+                scheduler.step()
+                done = completed = step + 1
+                updating = False
             rng_before = None
             if done % t.log_every == 0 or done == end:
                 values = {k: float(losses[k].detach()) for k in ("loss", "action_loss",
@@ -353,3 +357,24 @@ def _loop(cfg, opts, d, device, wrapped, model, optimizer, scheduler, mixture, s
 
 def write_summary(out: Path, summary: dict) -> None:
     (Path(out) / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+
+@contextlib.contextmanager
+def _interrupts_deferred():
+    """Hold Ctrl-C and SIGTERM (the CLI turns both into KeyboardInterrupt) until the block
+    ends, then raise it: an optimiser step and its scheduler step happen together or not at
+    all, so an interrupted run can always save the last finished step. Main thread only (where
+    Python delivers signals); elsewhere the block runs as is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got = []
+    old = {sig: signal.signal(sig, lambda s, f: got.append(s))
+           for sig in (signal.SIGINT, signal.SIGTERM)}  # fmt: skip
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    if got:
+        raise KeyboardInterrupt
