@@ -67,18 +67,41 @@ def test_perfect_result_scores_zero_and_reach_is_told_apart(hand):
     far = kp[0].copy()
     far[8] = [0.3, 0.1, 0.0]  # index target 30 cm out
     kp = np.concatenate([kp, far[None]])
-    reach = bench.reachable(cfg, kp)
-    assert reach[:4].all() and not reach[4, 1]
+    reach_err = bench.reach_errors(cfg, kp)
+    reach = reach_err < bench.REACH_TOL_M
+    assert reach[:4].all() and not reach[4, 1] and reach_err[4, 1] > 0.1
     res = dict(q=np.tile(q, (5, 1)), wall=np.full(5, 1e-4), cpu=np.full(5, 1e-4), failed=0)
     ref = dict(targets=rt.targets(kp), pinch_scale=np.ones(5))
-    m = bench.metrics(ev, res, kp, reach, ref, bench.human_postures(rt, kp))
+    m = bench.metrics(ev, res, kp, reach_err, ref, bench.human_postures(rt, kp))
     # mm; not exactly 0: a finger's base-to-PIP length changes by microns with its abduction
-    assert m["tip_mean"] < 0.05 and m["coll"] == 0 and m["limits"] == 0
+    assert m["tip_reach"] < 0.05 and m["coll"] == 0 and m["limits"] == 0
+    assert m["reach_share"] == pytest.approx(24 / 25)  # all but frame 4's index
+    assert m["tip_all"] * 25 > 20  # the loose column keeps the unreachable pair (> 20 mm off)
     assert m["jump"] == 0.0
     # the human's joint angles read off keypoints made from the robot's pose at q: q again
     # (the posture column scores 0 for a robot that holds the human's mapped angles)
     assert m["posture"] < 0.05
     assert m["p50"] == pytest.approx(0.1)
+
+
+def test_reference_counts_only_collision_free_witnesses(hand):
+    """Targets on the tips of a penetrating pose: that pose, given as a start, reaches them
+    exactly but is no witness; the reference's own poses never penetrate, and the fingers
+    the penetration does not concern stay reachable."""
+    cfg, rt, ev = hand
+    names = list(rt.joint_names)
+    q = np.zeros(len(names))
+    q[names.index("right_finger2_joint2")] = -0.37  # index and middle abducted together
+    q[names.index("right_finger3_joint2")] = 0.37
+    tips, dmin, _ = ev.evaluate(q[None])
+    assert dmin[0] < -1e-3  # really penetrating
+    targets = np.repeat(tips, 3, axis=0)
+    r = bench.reference(bench.Reference(cfg, ev), targets, {"penetrating": np.tile(q, (3, 1))})
+    _, dmin_ref, _ = ev.evaluate(r["q"])
+    assert (dmin_ref >= 0).all() and not r["none"].any()
+    assert (r["err"][:, [1, 2]].max(axis=1) > 1e-3).all()  # index or middle: not both
+    assert r["err"][:, [3, 4]].max() < 1e-4  # ring, little: reached
+    assert r["err"][:, 0].max() < bench.REACH_TOL_M  # the thumb, next to the index: reachable
 
 
 def test_pinch_engaged_marks_the_thumb_and_that_finger(hand):
@@ -94,10 +117,15 @@ def test_pinch_engaged_marks_the_thumb_and_that_finger(hand):
     # the columns without those pairs: a result on the targets scores 0 there too
     res = dict(q=np.tile(q, (2, 1)), wall=np.full(2, 1e-4), cpu=np.full(2, 1e-4), failed=0)
     ref = dict(targets=rt.targets(kp), pinch_scale=np.ones(2))
-    reach = np.ones((2, 5), bool)
-    m = bench.metrics(ev, res, kp, reach, ref, bench.human_postures(rt, kp), reach)
-    assert m["tip_free"] < 0.05 and m["tip_exact"] < 0.05 and m["exact_share"] == 0.8
-    assert m["tip_mean"] > m["tip_free"]  # frame 1's index target moved, the robot did not
+    reach_err = np.zeros((2, 5))
+    m = bench.metrics(ev, res, kp, reach_err, ref, bench.human_postures(rt, kp))
+    assert m["tip_reach"] < 0.05 and m["reach_share"] == 0.8
+    assert m["tip_all"] > m["tip_reach"]  # frame 1's index target moved, the robot did not
+    # the reach tolerance: a pair the reference misses by 1.5 mm counts only at 2 mm
+    reach_err[0, 2] = 0.0015
+    m = bench.metrics(ev, res, kp, reach_err, ref, bench.human_postures(rt, kp))
+    shares = {tol: share for tol, (_, share) in m["tip_by_tol"].items()}
+    assert shares == {0.0002: 0.7, 0.0005: 0.7, 0.001: 0.7, 0.002: 0.8}
 
 
 def test_our_run_reports_by_name(hand):
@@ -106,9 +134,9 @@ def test_our_run_reports_by_name(hand):
     kp = np.stack([_keypoints_for(rt, cfg, q)] * 20)
     res = bench.run_ours(bench._unfiltered(cfg), kp, 120.0)
     assert res["names"] == cfg.joints and res["q"].shape == (20, 20)
-    m = bench.metrics(ev, res, kp, bench.reachable(cfg, kp, res["targets"]), res,
+    m = bench.metrics(ev, res, kp, bench.reach_errors(cfg, kp, res["targets"]), res,
                       bench.human_postures(rt, kp))  # fmt: skip
-    assert m["tip_mean"] < 2.0 and m["failed"] == 0
+    assert m["tip_reach"] < 2.0 and m["failed"] == 0
 
 
 @pytest.mark.skipif(

@@ -17,9 +17,9 @@ scaled, frame by frame as our run's bone-length median stood; dex-retargeting ge
 the retargeting itself):
 - ``ours``: `oolglove.retarget.DexHandRetargeter` with the hand's shipped config;
 - ``ours-nocoll``: the same without self-collision avoidance (what the constraint costs);
-- ``floor``: the unhurried collision-free tip-only solve that defines "reachable" below (30
-  QP steps a frame, no velocity limit, the capsules kept apart; not a real-time method, no
-  times): about how close to the targets keeping the capsules apart lets a method come;
+- ``reference``: the collision-free reachability reference (below), its chosen pose per
+  frame: how close a configuration that never self-collides and stays within the joint
+  limits comes to the targets (not a real-time method: no times);
 - ``dex-vector`` and ``dex-dexpilot``: dex-retargeting's vector and DexPilot optimizers
   (nlopt SLSQP), wrist-to-fingertip vectors (DexPilot: also thumb-to-finger vectors), in their
   own virtual environment (``~/.cache/oolglove/bench-dexretarget``, made on first use with
@@ -30,15 +30,27 @@ Every method's joint angles (by name) are evaluated with our forward kinematics 
 the same URDF):
 - time per frame (ms) p50 / p99, wall clock around each method's per-frame call (and the CPU
   time of that thread, which the other processes on a shared machine do not inflate);
-- fingertip error (mm): distance of each robot tip to its scaled target, over the (frame,
-  finger) pairs whose target is reachable: where an unhurried solver (tips only, 30 QP steps
-  per frame, no velocity limit, capsules kept apart) gets that tip within 5 mm; and the same
-  mean without the pairs whose finger is in a pinch the human engages (thumb-finger distance
-  under the [[mapping.pinch]]'s ``engage_m``; the thumb: any of its pinches), where a pinch
-  task moves both tips off their per-finger targets by design (the same pairs for every
-  method); and that mean once more over the pairs an exactly reachable target (the same
-  solve gets within 0.5 mm; the share of all pairs in brackets): a target it misses by more
-  lies where the capsules cannot go, and is reached only by penetrating;
+- fingertip error (mm), the issue's metric "for reachable targets": distance of each robot
+  tip to its scaled target, over the (frame, finger) pairs whose target is reachable and
+  whose finger is not in a pinch the human engages (thumb-finger distance under the
+  [[mapping.pinch]]'s ``engage_m``; the thumb: any of its pinches: there the pinch task
+  takes over by design, and the pinch column scores it), the same pairs for every method,
+  their share of all pairs in brackets. A target is reachable when a verified collision-free
+  pose gets its tip within REACH_TOL_M (0.5 mm): the reference tries, per frame, its own
+  previous pose and every method's pose (ours, ours-nocoll, dex-vector, DexPilot; clipped
+  into the joint limits), each as it is and after a tip-only solve toward the targets from
+  it (up to 40 QP steps whose joint bound shrinks from 0.05 to 0.002 rad, joint limits, the
+  capsules kept 0.1 mm apart: `Reference`); a candidate is a witness only if every listed
+  capsule pair is at a signed distance >= 0 (Pinocchio/coal, exact) and, on a description
+  with meshes, no listed mesh pair touches; per tip the closest witness counts (a frame
+  without any witness: none of its tips is reachable; the reference row's "failed" counts
+  such frames). The tolerance: a target reachable only in contact is missed by the
+  reference by about its 0.1 mm margin times the lever of the joints that keep the pair
+  apart (a few tenths of a mm); a target it misses by more lies inside another finger,
+  where a collision-free method has to stay off by up to the tolerance and a penetrating
+  one does not. The reference's misses form a continuum (0.05 to 5 mm on the contact-heavy
+  recordings), so the second table shows the column at 0.2 / 0.5 / 1 / 2 mm. Two loose
+  columns: the mean over all pairs (reachable or not, pinch or not) and its p95;
 - pinch error (mm): on frames where the human thumb-index distance is under 30 mm, the
   robot's thumb-index tip distance vs the scaled human distance (floored at the config's
   ``min_distance_m``, the closest two tip capsules can come);
@@ -80,11 +92,16 @@ DEX_VERSION = "0.5.0"
 # dex-retargeting's runtime imports (its metadata omits six; torch is only used for a loss)
 DEX_DEPS = ["anytree", "lxml", "nlopt", "numpy", "pin", "pytransform3d", "pyyaml", "six"]
 TORCH = "torch==2.13.0"
-REACH_TOL_M = 0.005
-#: exactly reachable: the unhurried collision-free solve gets the tip this close (m); a target
-#: it misses by more lies where the capsules cannot go (it stops 1-5 mm short, a method
-#: without collision avoidance reaches it by penetrating)
-EXACT_TOL_M = 0.0005
+#: a target is reachable when a verified collision-free pose (`reference`) gets its tip this
+#: close (m): the headline tip-error column; the sensitivity table shows REACH_TOLS_M
+REACH_TOL_M = 0.0005
+REACH_TOLS_M = (0.0002, 0.0005, 0.001, 0.002)
+#: the collision-free reference: QP steps per start, each step's joint bound (rad) shrinking
+#: from the first to the second, the capsule margin its constraint keeps (m; every pose it
+#: returns is then verified at distance >= 0 exactly)
+REF_STEPS = 40
+REF_STEP_RAD = (0.05, 0.002)
+REF_MARGIN_M = 1e-4
 PINCH_HUMAN_M = 0.030
 SIM_PRESETS = ("pinch", "grasp", "manipulate")
 
@@ -152,34 +169,17 @@ def run_ours(cfg, kp: np.ndarray, fs: float) -> dict:
                 not_converged=s.not_converged)  # fmt: skip
 
 
-def reach_errors(cfg, kp: np.ndarray, targets: np.ndarray | None = None,
-                 angles: list | None = None) -> np.ndarray:  # fmt: skip
-    """(N, tips) m: how close an unhurried tip-only solve that keeps the capsules apart (30
-    QP steps per frame, no velocity limit) gets each tip to its target (``targets`` (N, 21, 3)
-    m in the base frame, default the retargeter's own for kp). ``angles``: a list that gets
-    that solve's joint angles (N, n) appended (the "floor" row)."""
+def reach_errors(cfg, kp: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
+    """(N, tips) m: how close a verified collision-free pose gets each tip to its target
+    (`reference`, started from its own previous pose and from ours' result; ``targets``
+    (N, 21, 3) m in the base frame, default the retargeter's own for kp)."""
     from oolglove.retarget import DexHandRetargeter
 
-    c = _unfiltered(cfg)
-    c = dataclasses.replace(
-        c, intermediates=(), pinches=(), vectors=(),
-        solver=dataclasses.replace(c.solver, iterations=30, velocity_limits=False,
-                                   adaptive_iterations=False, posture_weight=0.0,
-                                   regularization=1e-6),
-    )  # fmt: skip
-    rt = DexHandRetargeter(c)
-    frames = [t.frame for t in c.fingertips]
-    keys = [t.keypoint for t in c.fingertips]
-    out = np.empty((len(kp), len(frames)))
-    q = np.empty((len(kp), len(rt.joint_names)))
-    for i in range(len(kp)):
-        for _ in range(4 if i == 0 else 1):  # the first frame starts from the rest pose
-            q[i] = rt.retarget(kp[i], c.side).positions
-        tg = rt.targets(kp[i]) if targets is None else targets[i]
-        out[i] = np.linalg.norm(rt.frame_positions(frames) - tg[keys], axis=1)
-    if angles is not None:
-        angles.append(q)
-    return out
+    ours = run_ours(_unfiltered(cfg), kp, 120.0)
+    tg = ours["targets"] if targets is None else np.asarray(targets, float)
+    ref = Reference(cfg, Evaluator(DexHandRetargeter(cfg)))
+    tips = tg[:, [t.keypoint for t in cfg.fingertips]]
+    return reference(ref, tips, {"ours": ours["q"]})["err"]
 
 
 def reachable(cfg, kp: np.ndarray, targets: np.ndarray | None = None,
@@ -347,6 +347,104 @@ class Evaluator:
         return tips, dmin, mesh_hit
 
 
+class Reference:
+    """The collision-free reachability reference of one hand: for each frame, the best of
+    several collision-free tip-only solves and witnesses; see `reference`."""
+
+    def __init__(self, cfg, ev: Evaluator, margin_m: float = REF_MARGIN_M) -> None:
+        from oolglove.retarget import DexHandRetargeter
+
+        c = _unfiltered(cfg)
+        c = dataclasses.replace(
+            c, intermediates=(), pinches=(), vectors=(),
+            solver=dataclasses.replace(c.solver, iterations=1, velocity_limits=True,
+                                       adaptive_iterations=False, posture_weight=0.0,
+                                       regularization=1e-6),
+            collision=dataclasses.replace(c.collision, margin_m=margin_m),
+        )  # fmt: skip
+        self.rt = rt = DexHandRetargeter(c)
+        # every joint's "velocity" limit is 1 rad/s, so solver.dt is each step's bound (rad)
+        for j in rt.joint_names:
+            rt.robot.set_velocity_limit(j, 1.0)
+        self.ev = ev
+        self.T = rt._T_world_base
+        self.lo, self.hi = rt.lower, rt.upper
+        self.failed = 0  # starts whose QP raised (e.g. infeasible from a penetrating pose)
+
+    def solve(self, tips: np.ndarray, q0: np.ndarray) -> np.ndarray | None:
+        """Tip targets (tips, 3) m in the base frame, start angles (n,) -> the angles after
+        up to REF_STEPS QP steps whose joint bound shrinks geometrically from
+        REF_STEP_RAD[0] to REF_STEP_RAD[1] rad (small steps near the end: the collision
+        constraint is linearised, a small last step cannot overshoot it far); None if the QP
+        raised."""
+        rt, T = self.rt, self.T
+        world = tips @ T[:3, :3].T + T[:3, 3]
+        for task, w in zip(rt._tip_tasks, world, strict=True):
+            task.target_world = w
+        q_prev = np.clip(q0, self.lo, self.hi)
+        rt._set_q(q_prev)
+        hi_step, lo_step = REF_STEP_RAD
+        shrink = (lo_step / hi_step) ** (1.0 / max(REF_STEPS - 1, 1))
+        try:
+            for k in range(REF_STEPS):
+                rt.solver.dt = max(lo_step, hi_step * shrink**k)
+                rt.solver.solve(True)
+                rt.robot.update_kinematics()
+                q = rt._get_q()
+                if np.abs(q - q_prev).max() < 1e-7:
+                    break
+                q_prev = q
+        except RuntimeError:
+            self.failed += 1
+            return None
+        return np.clip(q, self.lo, self.hi) if np.isfinite(q).all() else None
+
+
+def reference(ref: Reference, targets: np.ndarray,
+              starts: dict[str, np.ndarray] | None = None) -> dict:  # fmt: skip
+    """The collision-free reference for tip targets (N, tips, 3) m in the base frame.
+
+    Candidates per frame: the reference's own previous pose (the first frame: the rest
+    pose, with four times the steps) and each of ``starts`` (label -> angles (N, n): the
+    methods' own results), each as it is and after `Reference.solve` toward the targets.
+    A candidate is a witness only if it is verified collision-free: every capsule pair of
+    the config's list at a signed distance >= 0 (Pinocchio/coal, exact) and, on a
+    description with meshes, no mesh pair touching. Returns ``err`` (N, tips) m: per tip,
+    the closest any witness gets it to its target (inf when a frame has no witness),
+    ``q`` (N, n): the frame's chosen witness (least summed tip error; the next frame
+    starts from it), ``none`` (N,) bool: frames without a witness (then the previous
+    frame's choice carries on)."""
+    ev, rt = ref.ev, ref.rt
+    n_frames = len(targets)
+    q_sel = np.empty((n_frames, len(rt.joint_names)))
+    err = np.full(targets.shape[:2], np.inf)
+    none = np.zeros(n_frames, bool)
+    prev = ref.rt._neutral.copy()
+    for i in range(n_frames):
+        tg = targets[i]
+        cands = [prev]
+        for _ in range(4 if i == 0 else 1):  # the first frame converges from the rest pose
+            q = ref.solve(tg, cands[-1])
+            if q is not None:
+                cands.append(q)
+        for s in (starts or {}).values():
+            cands.append(np.clip(s[i], ref.lo, ref.hi))  # dex-retargeting: ~1 mrad over
+            q = ref.solve(tg, s[i])
+            if q is not None:
+                cands.append(q)
+        qs = np.array(cands)
+        tips, dmin, mesh = ev.evaluate(qs)
+        ok = dmin >= 0 if mesh is None else (dmin >= 0) & ~mesh
+        if not ok.any():
+            none[i] = True
+            q_sel[i] = prev
+            continue
+        e = np.linalg.norm(tips[ok] - tg, axis=-1)  # (witnesses, tips)
+        err[i] = e.min(axis=0)
+        prev = q_sel[i] = qs[ok][int(e.sum(axis=1).argmin())]
+    return dict(q=q_sel, err=err, none=none, failed=ref.failed)
+
+
 def human_postures(rt, kp: np.ndarray) -> np.ndarray:
     """(N, n) the human's joint angles (read off the keypoints) mapped onto the robot's joints
     by name through [mapping.joint_map] (NaN for joints it does not map)."""
@@ -372,20 +470,21 @@ def pinch_engaged(cfg, kp: np.ndarray) -> np.ndarray:
     return out
 
 
-def metrics(ev: Evaluator, res: dict, kp: np.ndarray, reach: np.ndarray, ref: dict,
-            posture: np.ndarray, exact: np.ndarray | None = None) -> dict:  # fmt: skip
-    """Scores of one method's result ``res``; ``ref`` is our run's (its per-frame targets
-    and pinch scale are every method's), ``posture`` the human's mapped angles (N, n),
-    ``exact`` the (N, tips) exactly reachable pairs (default: ``reach``)."""
+def metrics(ev: Evaluator, res: dict, kp: np.ndarray, reach_err: np.ndarray, ref: dict,
+            posture: np.ndarray) -> dict:  # fmt: skip
+    """Scores of one method's result ``res``; ``reach_err`` (N, tips) m is the collision-free
+    reference's per-tip distance (`reference`), ``ref`` our run's result (its per-frame
+    targets and pinch scale are every method's), ``posture`` the human's mapped angles
+    (N, n)."""
     rt, cfg = ev.rt, ev.rt.config
     tips, dmin, mesh_hit = ev.evaluate(res["q"])
     target = ref["targets"][:, [t.keypoint for t in cfg.fingertips]]
     err = np.linalg.norm(tips - target, axis=-1)
-    # the same pairs less the fingers in an engaged pinch (human thumb-finger distance under
-    # the pinch's engage_m: there a pinch task moves both tips off their targets by design)
-    engaged = pinch_engaged(cfg, kp)
-    free = reach & ~engaged
-    exact = (reach if exact is None else exact) & ~engaged
+    # the issue's metric: the pairs whose target the collision-free reference reaches (to
+    # the tolerance), less the fingers in an engaged pinch (human thumb-finger distance under
+    # the pinch's engage_m: there the pinch task takes over, scored by the pinch column)
+    free = ~pinch_engaged(cfg, kp)
+    reach = {tol: (reach_err < tol) & free for tol in REACH_TOLS_M}
     human = np.linalg.norm(kp[:, 4] - kp[:, 8], axis=-1)
     pinch = human < PINCH_HUMAN_M
     floor = cfg.pinches[0].min_distance_m if cfg.pinches else 0.0
@@ -393,14 +492,15 @@ def metrics(ev: Evaluator, res: dict, kp: np.ndarray, reach: np.ndarray, ref: di
     robot_d = np.linalg.norm(tips[:, 0] - tips[:, 1], axis=-1)
     pinch_err = np.abs(robot_d - pinch_target)[pinch]
     lo, hi = rt.lower, rt.upper
+    main = reach[REACH_TOL_M]
     return dict(
         p50=np.percentile(res["wall"], 50) * 1e3, p99=np.percentile(res["wall"], 99) * 1e3,
         cpu_p99=np.percentile(res["cpu"], 99) * 1e3,
-        tip_mean=err[reach].mean() * 1e3 if reach.any() else np.nan,
-        tip_p95=np.percentile(err[reach], 95) * 1e3 if reach.any() else np.nan,
-        tip_free=err[free].mean() * 1e3 if free.any() else np.nan,
-        tip_exact=err[exact].mean() * 1e3 if exact.any() else np.nan,
-        exact_share=float(exact.mean()),
+        tip_reach=err[main].mean() * 1e3 if main.any() else np.nan,
+        reach_share=float(main.mean()),
+        tip_by_tol={tol: (err[m].mean() * 1e3 if m.any() else np.nan, float(m.mean()))
+                    for tol, m in reach.items()},
+        tip_all=err.mean() * 1e3, tip_p95=np.percentile(err, 95) * 1e3,
         pinch_mean=pinch_err.mean() * 1e3 if pinch.any() else np.nan, pinch_n=int(pinch.sum()),
         coll=int((dmin < 0).sum()), depth=max(0.0, -dmin.min()) * 1e3,
         mesh=None if mesh_hit is None else int(mesh_hit.sum()),
@@ -417,8 +517,8 @@ def fmt_row(hand: str, data: str, method: str, m: dict) -> str:
     cells = [
         hand, data, method, *(("-" if np.isnan(m[k]) else f"{m[k]:.3f}")
                               for k in ("p50", "p99", "cpu_p99")),
-        f"{m['tip_mean']:.1f}", f"{m['tip_p95']:.1f}", f"{m['tip_free']:.1f}",
-        f"{m['tip_exact']:.1f} ({100 * m['exact_share']:.0f} %)",
+        f"{m['tip_reach']:.2f} ({100 * m['reach_share']:.0f} %)",
+        f"{m['tip_all']:.1f}", f"{m['tip_p95']:.1f}",
         f"{pinch} ({m['pinch_n']})",
         f"{m['coll']} ({m['depth']:.1f})", mesh, f"{m['limits']:.2f}", f"{m['posture']:.3f}",
         f"{m['jump']:.3f}", str(m["failed"]),
@@ -427,13 +527,31 @@ def fmt_row(hand: str, data: str, method: str, m: dict) -> str:
 
 
 HEADER = (
-    "| hand | data | method | p50 ms | p99 ms | cpu p99 ms | tip err mm (mean) | tip p95 mm | "
-    "tip err mm, no pinch (mean) | tip err mm, exact reach, no pinch (mean, pairs) | "
+    "| hand | data | method | p50 ms | p99 ms | cpu p99 ms | "
+    f"tip err mm, reachable (reference within {REACH_TOL_M * 1e3:g} mm), no pinch "
+    "(mean, share of pairs) | tip err mm, all pairs, loose (mean) | tip p95 mm, all pairs | "
     "pinch err mm (frames) | collision frames (depth mm) | mesh collision frames | "
     "limit excess mrad | posture rad (mean) | max jump rad | failed |\n"
-    "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | "
+    "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | "
     "---: | ---: | ---: | ---: |"
 )
+#: the sensitivity of the headline to the reach tolerance: these methods' means per tolerance
+TOL_METHODS = ("ours", "dex-vector", "dex-dexpilot", "reference")
+
+
+def tol_header(methods: list[str]) -> str:
+    cols = [f"{1e3 * t:g} mm: share, " + " / ".join(methods) for t in REACH_TOLS_M]
+    return ("| hand | data | " + " | ".join(cols) + " |\n"
+            "| --- | --- | " + " | ".join("---:" for _ in cols) + " |")  # fmt: skip
+
+
+def tol_row(hand: str, data: str, scores: dict[str, dict]) -> str:
+    cells = []
+    for tol in REACH_TOLS_M:
+        share = next(iter(scores.values()))["tip_by_tol"][tol][1]
+        means = " / ".join(f"{m['tip_by_tol'][tol][0]:.2f}" for m in scores.values())
+        cells.append(f"{100 * share:.0f} %: {means}")
+    return f"| {hand} | {data} | " + " | ".join(cells) + " |"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -467,6 +585,8 @@ def main(argv: list[str] | None = None) -> int:
 
     py = None if args.no_dex else ensure_dex_venv(args.torch_index_url)
     print(HEADER)
+    tol_rows: list[str] = []
+    tol_methods: list[str] = []
     for hand in args.hands.split(","):
         try:
             cfg = load_config(hand, [args.robots])
@@ -477,10 +597,7 @@ def main(argv: list[str] | None = None) -> int:
         ev = Evaluator(rt)
         for name, kp in sets.items():
             ours = run_ours(_unfiltered(cfg), kp, fs[name])
-            floor_q: list = []
-            reach_err = reach_errors(cfg, kp, ours["targets"], floor_q)
-            reach, exact = reach_err < REACH_TOL_M, reach_err < EXACT_TOL_M
-            posture = human_postures(rt, kp)
+            starts = {"ours": ours["q"]}
             methods = {
                 "ours": ours,
                 "ours-nocoll": run_ours(_unfiltered(cfg, collision=False), kp, fs[name]),
@@ -488,14 +605,28 @@ def main(argv: list[str] | None = None) -> int:
             if py is not None:
                 for kind, label in (("vector", "dex-vector"), ("DexPilot", "dex-dexpilot")):
                     methods[label] = run_dex(py, kind, rt, cfg, ours["targets"])
-            # the unhurried collision-free tip-only solve that defines "reachable": how close
-            # keeping the capsules apart lets any method come (no time: it is not a method)
+            starts.update((k, v["q"]) for k, v in methods.items() if k != "ours")
+            tips = ours["targets"][:, [t.keypoint for t in cfg.fingertips]]
+            ref = reference(Reference(cfg, ev), tips, starts)
+            posture = human_postures(rt, kp)
+            # the collision-free reference's chosen pose per frame: how close a method that
+            # never self-collides can come (no time: it is not a real-time method); its
+            # "failed" cell counts the frames without any verified witness
             nan = np.full(len(kp), np.nan)
-            methods["floor"] = dict(names=rt.joint_names, q=floor_q[0], wall=nan, cpu=nan,
-                                    failed=0, not_converged=0)  # fmt: skip
+            methods["reference"] = dict(names=rt.joint_names, q=ref["q"], wall=nan, cpu=nan,
+                                        failed=int(ref["none"].sum()),
+                                        not_converged=0)  # fmt: skip
+            scores = {}
             for label, res in methods.items():
-                m = metrics(ev, res, kp, reach, ours, posture, exact)
+                scores[label] = m = metrics(ev, res, kp, ref["err"], ours, posture)
                 print(fmt_row(hand, name, label, m), flush=True)
+            tol_rows.append(tol_row(hand, name, {k: scores[k] for k in TOL_METHODS
+                                                 if k in scores}))  # fmt: skip
+            tol_methods = [k for k in TOL_METHODS if k in scores]
+    if tol_rows:
+        print()
+        print(tol_header(tol_methods))
+        print("\n".join(tol_rows))
     return 0
 
 
