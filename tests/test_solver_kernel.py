@@ -24,7 +24,7 @@ from oolglove.solver import kernel
 from oolglove.solver.chains import angles_from, decompose, flexion_sum
 from oolglove.solver.heading import HeadingFilter, HeadingParams, correct, evidence
 from oolglove.solver.solve import HandSolver
-from oolglove.solver.split import SplitEstimator, SplitParams
+from oolglove.solver.split import SplitEstimator, SplitParams, midpoint_orientations
 from oolglove.solver.split_filter import SplitFilter
 from oolglove.tracker import TrackerParams
 
@@ -60,7 +60,8 @@ def reference_solve(setup, t, q_WS, accel, ok, solved, q_sensor_seg):
     f1, f3 = c.flex_functions(u)
     flex1 = None
     if setup.split is not None:
-        f_W = (R_WS[rows] @ accel[rows][..., None])[..., 0]
+        q_mid = midpoint_orientations(t[rows], q_WS[rows], ok[rows], setup.split.max_dt)
+        f_W = (rotations.to_matrix(q_mid) @ accel[rows][..., None])[..., 0]
         cd, sd = np.cos(delta[rows]), np.sin(delta[rows])
         fx, fy = f_W[:, 1:, 0].copy(), f_W[:, 1:, 1].copy()
         f_W[:, 1:, 0] = cd * fx + sd * fy

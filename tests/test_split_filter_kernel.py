@@ -107,7 +107,7 @@ class NumpyReference:
             PHt = self.P @ np.swapaxes(H, 1, 2)
             S = H @ PHt + self.p.accel_sd**2 * np.eye(3)
             K = PHt @ np.linalg.inv(np.where(ok[:, None, None], S, np.eye(3)))
-            dx = (K @ (F1[4] - h)[..., None])[..., 0]
+            dx = (K @ (0.5 * (F1[4] + F2[4]) - h)[..., None])[..., 0]
             Pn = self.P - K @ H @ self.P
             held = x.copy()
             held[:, 1:3] = 0.0

@@ -146,12 +146,12 @@ def test_recovers_simulated_truth_follow_model(grasp_session):
     assert rms[TIPS].mean() < 3.0, rms
 
 
-@pytest.mark.parametrize(("method", "tol_mm"), [("window", 0.5), ("filter", 1.3)])
-def test_ideal_imus_recover_truth_closely(method, tol_mm):
-    """With ideal sensors on the model's own hand, the fusion, heading and decomposition
-    leave almost nothing: the window split stays within 0.5 mm; the default split filter,
-    which lets the share follow the lever arm, strays from the exact prior by about 1.1 mm
-    (docs/tracker.md, "The split filter")."""
+@pytest.mark.parametrize("method", ["window", "filter"])
+def test_ideal_imus_recover_truth_closely(method):
+    """With ideal sensors on the model's own hand, the fusion, heading, decomposition and
+    either split leave almost nothing (measured: window 0.20 mm, filter 0.37; the filter
+    was at 1.1 before its measurement was aligned in time, docs/tracker.md)."""
+    tol_mm = 0.5
     r = simulate("flex_extend", 10.0, realism="follow_model", imu="ideal", seed=4)
     params = TrackerParams(split=SplitParams(method=method))
     kp = HandTracker(r.true_profile, params).process(r.t, r.accel, r.gyro)
@@ -265,7 +265,8 @@ def test_profile_with_only_design_fields_tracks(tmp_path, grasp_session):
     path.write_text(json.dumps(minimal))
     profile = CalibrationProfile.load(path)
     rms = _rms_mm(HandTracker(profile).process(r.t, r.accel, r.gyro), r.keypoints)
-    assert rms.mean() < 2.5  # (2.2 mm with the default split filter, 1.6 with the window)
+    assert rms.mean() < 2.5  # (2.2 mm with the split filter, which needs the sensor positions
+    # these fields leave at their defaults; 0.8 with the window split or the fixed one)
 
 
 def test_reset_restarts():
@@ -279,9 +280,8 @@ def test_reset_restarts():
 # Stated tolerances per scenario (8 s sessions, BMI270 model, calibrated sensors): mean
 # keypoint RMS and fingertip RMS in mm. (a) follow_model: the tracker's own geometry and
 # coupling; (b) realistic: geometry, mounts and coupling differ (see tools/bench_tracker.py).
-# (a)'s mean allows the default split filter's straying from the exact prior in the first
-# seconds (flex_extend: 1.6 mm over these 8 s; the window split: 0.5).
-TOLERANCE_MM = {"follow_model": (1.8, 3.0), "realistic": (4.5, 6.5)}
+# (measured, seed 11: (a) at most 0.92 / 1.33, (b) 3.07 / 3.95.)
+TOLERANCE_MM = {"follow_model": (1.5, 3.0), "realistic": (4.5, 6.5)}
 
 
 @pytest.mark.parametrize("realism", ["follow_model", "realistic"])

@@ -57,7 +57,9 @@ S_BUF = 28  # (2, 51): the split's last two packed frames
 S_EMA = 130  # (45,): the split's exponentially weighted row sums
 S_Q = 175  # (20,): last joint angles
 S_QWH = 195  # (4,): last hand orientation q_WH
-N_S = 199
+S_QPREV = 199  # (6, 4): each module's last q_WS (for the specific forces' midpoint rotation)
+S_TPREV = 223  # (6,): its time, s (nan: none yet)
+N_S = 229
 # a packed split frame: t | X (5x3) | DX (5x3) | dA (5x3) | valid (5)
 F_T, F_X, F_DX, F_DA, F_V, N_F = 0, 1, 16, 31, 46, 51
 
@@ -68,10 +70,23 @@ def initial_state() -> np.ndarray:
     s = np.zeros(N_S)
     s[S_T_LAST] = np.nan
     s[S_QWH] = 1.0
+    s[S_TPREV : S_TPREV + 6] = np.nan
     return s
 
 
 # ---------------------------------------------------------------- small pieces
+@njit
+def _midpoint(q0, q1, out):
+    """out = the rotation half-way between unit quaternions q0 and q1 (their normalised sum,
+    q0 taken on q1's hemisphere)."""
+    s = 1.0 if q0[0] * q1[0] + q0[1] * q1[1] + q0[2] * q1[2] + q0[3] * q1[3] >= 0.0 else -1.0
+    for i in range(4):
+        out[i] = q1[i] + s * q0[i]
+    norm = math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2] + out[3] * out[3])
+    for i in range(4):
+        out[i] /= norm
+
+
 @njit
 def _quat_to_matrix(q, out):
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -210,6 +225,9 @@ def prepare(t, q_WS, accel, ok, solved, C, G, P, R_sensor_seg, knots, coef, S):
     heading = P[P_HEADING] > 0
     period = P[P_PERIOD] - 1e-9
     L = np.empty((3, 3))
+    Rm = np.empty((3, 3))
+    qm = np.empty(4)
+    max_dt = P[P_MAX_DT]
     for k in range(n):
         if solved[k]:
             for i in range(6):
@@ -256,11 +274,24 @@ def prepare(t, q_WS, accel, ok, solved, C, G, P, R_sensor_seg, knots, coef, S):
                 u[k, c] = uc
                 f1[k, c] = _curve(knots, coef, c, uc)
                 f3[k, c] = _curve(knots, coef, c + 5, uc)
-            # specific forces in W; chain modules' turned by Rz(-delta)
+            # specific forces in W, each rotated by its module's orientation at the middle of
+            # the sample interval (`split.midpoint_orientations`); chain modules' turned by
+            # Rz(-delta)
             for i in range(6):
+                if not ok[k, i]:
+                    continue
+                qp = S[S_QPREV + 4 * i : S_QPREV + 4 * i + 4]
+                tp = S[S_TPREV + i]
+                if t[k] - tp <= max_dt:  # (false for nan: no earlier sample)
+                    _midpoint(qp, q_WS[k, i], qm)
+                    _quat_to_matrix(qm, Rm)
+                else:
+                    Rm[:] = R_WS[i]
+                qp[:] = q_WS[k, i]
+                S[S_TPREV + i] = t[k]
                 for r in range(3):
-                    f_W[k, i, r] = (R_WS[i, r, 0] * accel[k, i, 0] + R_WS[i, r, 1] * accel[k, i, 1]
-                                    + R_WS[i, r, 2] * accel[k, i, 2])  # fmt: skip
+                    f_W[k, i, r] = (Rm[r, 0] * accel[k, i, 0] + Rm[r, 1] * accel[k, i, 1]
+                                    + Rm[r, 2] * accel[k, i, 2])  # fmt: skip
             for c in range(5):
                 d = S[S_HEAD + 5 * c]
                 cd, sd = math.cos(d), math.sin(d)

@@ -89,12 +89,10 @@ def _pack(setup: SolverSetup) -> _Packed:
             h.period_s, h.drift_sigma, h.mount_sigma, h.mount_drift_sigma, h.twist_sigma,
             h.abd_prior, h.abd_sigma, h.thumb_abd_sigma, h.min_slope, h.gate]  # fmt: skip
     s = setup.split
-    if s is not None and s.method == "window":
-        P[K.P_SPLIT] = K.SPLIT_WINDOW
+    if s is not None:
+        P[K.P_SPLIT] = K.SPLIT_WINDOW if s.method == "window" else K.SPLIT_FILTER
         P[[K.P_WINDOW, K.P_RIDGE, K.P_MAX_SHARE, K.P_MAX_DT]] = [
             s.window, s.ridge, s.max_share_change, s.max_dt]  # fmt: skip
-    elif s is not None:
-        P[K.P_SPLIT] = K.SPLIT_FILTER
     curves = c.curves
     return _Packed(C, G, P, np.ascontiguousarray(curves.knots),
                    np.ascontiguousarray(curves.coef))  # fmt: skip

@@ -22,6 +22,16 @@ prior or the fixed share, `oolglove.solver.chains`), the split is ``flex1 = th0 
   ``dm = sum(J~ . r~) / (sum(J~ . J~) + ridge * window)`` (~: centred, weighted sums).
 - ``flex1 = th0 + clip(dm, -max_share_change, max_share_change) * u``.
 
+The specific forces are rotated to W by each module's orientation half-way between its
+previous and its current sample (`midpoint_orientations`), not by the current one: the
+fusion integrates each sample's gyro reading over the interval before it (zero-order hold),
+so its orientation runs half an interval ahead of the sample's instant while the finger
+turns, and the gravity that half interval's rotation leaks into the measured relative
+acceleration (``g dt/2 w``, ~0.1 m/s^2 at 5 rad/s, 200 Hz) looks like a split that follows
+the motion. On the simulator's model-consistent sessions this leak was most of what the
+split filter added to the exact prior's error (tools/bench_tracker.py (a): flex_extend 1.07
+-> 0.49 mm with it removed).
+
 The prior is the process model and the lever arm the measurement: a still finger gives J = 0
 and so the prior's split; a moving one pulls it toward what the accelerations say.
 `SplitEstimator.run` computes any number of frames at once and continues across calls,
@@ -36,6 +46,27 @@ import numpy as np
 from scipy.signal import lfilter
 
 from oolglove.solver.chains import ChainSetup
+
+
+def midpoint_orientations(t: np.ndarray, q_WS: np.ndarray, ok: np.ndarray,
+                          max_dt: float) -> np.ndarray:  # fmt: skip
+    """Each module's orientation (n, 6, 4) wxyz half-way between its sample and its
+    previous present one (the normalised sum of the two unit quaternions, on one
+    hemisphere), for the frames t (n,) s with orientations q_WS (n, 6, 4) and presence
+    ok (n, 6); a module's first sample, or one more than ``max_dt`` s after the previous,
+    keeps its own. The numpy statement of what `oolglove.solver.kernel.prepare` rotates
+    the specific forces by (from a fresh state)."""
+    out = np.array(q_WS, float, copy=True)
+    for i in range(q_WS.shape[1]):
+        rows = np.flatnonzero(ok[:, i])
+        if rows.size < 2:
+            continue
+        prev, cur = rows[:-1], rows[1:]
+        near = t[cur] - t[prev] <= max_dt
+        a, b = q_WS[prev[near], i], q_WS[cur[near], i]
+        m = b + np.where((a * b).sum(-1, keepdims=True) >= 0.0, 1.0, -1.0) * a
+        out[cur[near], i] = m / np.linalg.norm(m, axis=-1, keepdims=True)
+    return out
 
 
 @dataclass(frozen=True)
@@ -57,8 +88,8 @@ class SplitParams:
         cross-validated) the filter gives fingertip / pinch RMS 6.8 / 4.8 mm against the
         window's 9.2 / 6.1, and no recording worse than the fixed coupling (the window: one);
         on the simulator's model-consistent sessions (tools/bench_tracker.py (a)) it strays
-        from the exact prior by 0.8 mm mean (worst preset 1.07; 1.0-1.1 over 10 minutes)
-        where the window stays within 0.2-0.5 mm (docs/tracker.md). Real hands come first.
+        from the exact prior by 0.3 mm more than the window (0.54 mm mean, worst preset 0.84,
+        0.8 over 10 minutes; the window 0.20 / 0.29 / 0.5; docs/tracker.md).
     jerk, tau, rate_tau, offset_rw, accel_sd, min_rate, offset_tau: the filter's settings
         (`oolglove.solver.split_filter`): white jerk of the share deviation, 1/s^5 per s
         (default 3e4); the deviation's decay toward the prior, s (3); its rate's and

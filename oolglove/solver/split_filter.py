@@ -35,8 +35,16 @@ for the orientation errors' gravity leakage: with true orientations the model's 
 the simulator is ~0.002 m/s^2, with the fusion's ~0.05). The derivatives of ``A``, ``M``,
 ``u`` and ``th0`` are second differences over three frames, so the measurement is centred on
 the previous frame: frame k's first flexion is ``th0_k + m u_k`` with ``m`` updated through
-frame k - 1 (causal, 5 ms behind at 200 Hz). A frame interval above ``max_dt``, a missing
-module, the first frames, and a chain whose bone turns slower than ``min_rate`` rad/s (a
+frame k - 1 (causal, 5 ms behind at 200 Hz). Time alignment: the fused orientations run half
+a sample interval ahead of their sample's instant (zero-order hold of the gyro reading), and
+so do ``A``, ``M`` and ``u``, which come from them; the measured side is therefore the mean of
+frames k - 1's and k's relative accelerations (each rotated at its own instant,
+`oolglove.solver.split.midpoint_orientations`), the same half interval later. Without the
+two alignments the filter took the half interval's gravity leak for a split that follows
+the motion: 1.07 instead of 0.47 mm on the simulator's model-consistent flex_extend.
+
+A frame interval above ``max_dt``, a missing module, the first frames, and a chain whose
+bone turns slower than ``min_rate`` rad/s (a
 still chain cannot tell a split from an acceleration offset) skip the update: the deviation
 holds (and decays), its rate and acceleration are set to 0. ``m`` is kept within
 ``max_share_change`` (after every step) and, at each update, within what leaves both
@@ -238,7 +246,7 @@ def _filter_frames(t, R_WH, R_rel, sa, beta, f_W, valid, th0, geo, hist, n_hist,
                         H[i, 2] = dd2 * uu
                         for q in range(3, 6):
                             H[i, q] = 1.0 if q - 3 == i else 0.0
-                        nu[i] = F1[c, _Y + i] - h[i]
+                        nu[i] = 0.5 * (F1[c, _Y + i] + F2[c, _Y + i]) - h[i]
                     for i in range(6):
                         for q in range(3):
                             s = 0.0
