@@ -198,8 +198,13 @@ def estimate_profile(
                     qs.append(spread_arms.quality)
                 except CalibrationError as e:
                     qs.append(Quality("spread", True, {}, f"not used: {e}"))
+            prior = geometry
+            if session.measurements is not None and session.measurements.palm_length is not None:
+                # the palm length is an observation of the fit (once), not also its prior's mean
+                plain = replace(session.measurements, palm_length=None)
+                prior = estimate_geometry(plain, session.side).geometry
             try:
-                fit = fit_geometry(la, geometry, session.side, session.measurements,
+                fit = fit_geometry(la, prior, session.side, session.measurements,
                                    segments=segments, flex_arms=arms,
                                    spread_arms=spread_arms)  # fmt: skip
                 geometry = fit.geometry

@@ -9,7 +9,12 @@ span index-to-little 0.060 m), scaled so that its proportions follow the measure
   REFERENCE_BREADTH``, the average adult hand breadth at the metacarpal heads that goes with
   the skeleton's 0.060 m MCP centre span;
 * a chain whose length the user measured (knuckle to fingertip, the sum of its three bones)
-  has its three bones scaled to that sum, keeping their proportions.
+  has its three bones scaled to that sum, keeping their proportions;
+* with the palm length measured (wrist crease to the middle finger's knuckle) the along-hand
+  scale is split in two: the bases' x (every MCP and the thumb CMC) by ``palm_length /
+  REFERENCE_PALM`` (so the middle MCP sits at the measured palm length), every bone by
+  ``(hand_length - palm_length) / (REFERENCE_LENGTH - REFERENCE_PALM)`` (the middle finger
+  is what the hand length leaves); z keeps ``hand_length / 0.191``.
 
 Sources of the reference dimensions (checked against the reports' catalogue entries, not
 re-derived; treat the numbers as approximate): the US Army hand surveys of 1987-88, T. M.
@@ -40,6 +45,8 @@ from oolglove.profile import HandGeometry, ProfileError
 
 #: Hand length (m) of the average adult skeleton (wrist to the middle fingertip).
 REFERENCE_LENGTH = 0.191
+#: Palm length (m) of the skeleton: wrist to the middle finger's MCP (its x in H).
+REFERENCE_PALM = 0.095
 #: Hand breadth (m) at the metacarpal heads that goes with the skeleton (see the docstring;
 #: between the surveys' men's ~90 mm and women's ~80 mm means).
 REFERENCE_BREADTH = 0.086
@@ -47,8 +54,12 @@ REFERENCE_BREADTH = 0.086
 LENGTH_RANGE = (0.12, 0.26)
 BREADTH_RANGE = (0.05, 0.13)
 FINGER_RANGE = (0.03, 0.14)
+PALM_RANGE = (0.06, 0.14)
 #: Plausible breadth / length ratio (adult hands: about 0.40-0.50).
 RATIO_RANGE = (0.33, 0.60)
+#: Plausible palm / hand length ratio (the skeleton's 0.095 / 0.191 = 0.50; the middle
+#: finger is 40-55 % of the hand length in adults).
+PALM_RATIO_RANGE = (0.42, 0.62)
 
 
 @dataclass(frozen=True)
@@ -58,13 +69,15 @@ class PriorSD:
     MCP coordinate (a person's own proportions around the scaled skeleton), ``cmc_m`` the
     thumb CMC, ``bone_frac`` each bone length (fraction of it), ``sensor_m`` a finger
     module's position on its segment (glove fit), ``hand_sensor_m`` the hand module's,
-    ``length_m`` a ruler measurement (hand or finger length), ``model_floor_m`` added to each
-    lever arm's standard error (mounts, a hand not exactly flat), ``max_innovation`` a lever
-    arm further from the prior than this (sigma) is not used, ``max_pose_deg`` nor is a
-    module whose orientation relative to the hand module during the shake is this far from
-    the flat pose's (a bent finger, a loose module). The thumb CMC's 10 mm: the recorded real
-    hands of ../shared/data/handmotion put it 10-45 mm from the scaled skeleton's (mostly
-    across the hand), so a tighter prior would reject their thumbs' lever arms."""
+    ``length_m`` a ruler measurement (hand or finger length), ``palm_m`` the palm length
+    (wrist crease to a knuckle whose joint centre is under the skin), ``model_floor_m``
+    added to each lever arm's standard error (mounts, a hand not exactly flat),
+    ``max_innovation`` a lever arm further from the prior than this (sigma) is not used,
+    ``max_pose_deg`` nor is a module whose orientation relative to the hand module during
+    the shake is this far from the flat pose's (a bent finger, a loose module). The thumb
+    CMC's 10 mm: the recorded real hands of ../shared/data/handmotion put it 10-45 mm from
+    the scaled skeleton's (mostly across the hand), so a tighter prior would reject their
+    thumbs' lever arms."""
 
     mcp_m: float = 0.003
     cmc_m: float = 0.010
@@ -72,6 +85,7 @@ class PriorSD:
     sensor_m: float = 0.003
     hand_sensor_m: float = 0.004
     length_m: float = 0.003
+    palm_m: float = 0.003
     model_floor_m: float = 0.0007
     max_innovation: float = 6.0
     max_pose_deg: float = 6.0
@@ -111,14 +125,24 @@ def estimate_geometry(m: HandMeasurements, side: str = "right") -> GeometryEstim
     fingers = {
         c: _check(v, *FINGER_RANGE, f"finger_lengths.{c}") for c, v in m.finger_lengths.items()
     }
+    palm = None if m.palm_length is None else _check(m.palm_length, *PALM_RANGE, "palm_length")
+    if palm is not None and palm > length - FINGER_RANGE[0]:
+        raise CalibrationError(
+            f"palm_length: {palm:g} m is not shorter than the hand length {length:g} m by a "
+            f"finger; the palm is from the wrist crease to the middle finger's knuckle"
+        )
     ref = HandGeometry.average_adult("right")
     sx, sy = length / REFERENCE_LENGTH, breadth / REFERENCE_BREADTH
-    scale = np.array([sx, sy, sx])
+    px, bx = sx, sx  # along the hand: the bases' x and the bones
+    if palm is not None:
+        px = palm / REFERENCE_PALM
+        bx = (length - palm) / (REFERENCE_LENGTH - REFERENCE_PALM)
+    scale = np.array([px, sy, sx])
     mcp = {f: tuple(np.array(ref.mcp_positions[f]) * scale) for f in FINGERS}
     cmc = tuple(np.array(ref.thumb_cmc) * scale)
     bones = {}
     for c in CHAINS:
-        b = np.array(ref.bone_lengths[c]) * sx
+        b = np.array(ref.bone_lengths[c]) * bx
         if c in fingers:
             b = b * fingers[c] / b.sum()
         bones[c] = tuple(b)
@@ -132,13 +156,19 @@ def estimate_geometry(m: HandMeasurements, side: str = "right") -> GeometryEstim
         raise CalibrationError(f"side: expected 'right' or 'left', got {side!r}")
     ratio = breadth / length
     figs = {"length_scale": sx, "breadth_scale": sy, "breadth_over_length": ratio}
-    ok = RATIO_RANGE[0] <= ratio <= RATIO_RANGE[1]
-    reason = (
-        ""
-        if ok
-        else (
+    reasons = []
+    if not RATIO_RANGE[0] <= ratio <= RATIO_RANGE[1]:
+        reasons.append(
             f"breadth / length {ratio:.2f} is outside {RATIO_RANGE}: "
             f"re-measure (breadth across the knuckles, thumb excluded)"
         )
-    )
+    if palm is not None:
+        figs["palm_over_length"] = palm / length
+        if not PALM_RATIO_RANGE[0] <= palm / length <= PALM_RATIO_RANGE[1]:
+            reasons.append(
+                f"palm / length {palm / length:.2f} is outside {PALM_RATIO_RANGE}: re-measure "
+                f"(palm: wrist crease to the middle finger's knuckle, finger flexed 90 deg)"
+            )
+    ok = not reasons
+    reason = "; ".join(reasons)
     return GeometryEstimate(g, Quality("geometry", ok, figs, reason))

@@ -28,10 +28,11 @@ the body's linear acceleration cancel). Two steps:
    pose's joint angles (zero: the flat pose), regularised toward the measurement-based
    geometry (:mod:`calibration.geometry`) by its stated uncertainty
    (:data:`calibration.geometry.PRIOR_SD`), with the measured hand length (and finger
-   lengths) as further observations. A rigid pose sees only the sum "MCP + proximal bone +
-   sensor offset" of each finger (and relative to the hand module), so the prior splits each
-   correction among those by their variances; directions the lever arms do not see (the
-   middle and distal bones, the hand module's own position) keep the measured prior. A
+   lengths, the palm length) as further observations. A rigid pose sees only the sum
+   "MCP + proximal bone + sensor offset" of each finger (and relative to the hand module),
+   so the prior splits each correction among those by their variances; directions the
+   lever arms do not see (the middle and distal bones, the hand module's own position) keep
+   the measured prior. A
    module whose lever arm disagrees with the prior by more than ``max_innovation`` sigma
    (a finger bent during the take, a loose module) is left out and named in the quality.
 
@@ -344,11 +345,15 @@ def fit_geometry(
     if measurements is not None:
         lengths.append(("hand", float(measurements.hand_length), sd.length_m))
         lengths += [(c, float(v), sd.length_m) for c, v in measurements.finger_lengths.items()]
+        if measurements.palm_length is not None:
+            lengths.append(("palm", float(measurements.palm_length), sd.palm_m))
 
     def length_of(x: np.ndarray, what: str) -> float:
         mcp, _, bones, _ = lay.unpack(x)
         if what == "hand":
             return float(mcp["middle"][0] + bones["middle"].sum())
+        if what == "palm":
+            return float(mcp["middle"][0])
         return float(bones[what].sum())
 
     # screen each module against the prior (innovation in sigma, prior + lever-arm covariance)

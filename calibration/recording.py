@@ -63,6 +63,7 @@ class SessionInfo:
                     "hand_length": m.hand_length,
                     "hand_breadth": m.hand_breadth,
                     "finger_lengths": dict(m.finger_lengths),
+                    "palm_length": m.palm_length,
                 },
             }
         )
@@ -91,6 +92,7 @@ class SessionInfo:
                     float(m["hand_length"]),
                     float(m["hand_breadth"]),
                     {str(k): float(v) for k, v in (m.get("finger_lengths") or {}).items()},
+                    None if m.get("palm_length") is None else float(m["palm_length"]),
                 )
             except (KeyError, TypeError, ValueError, AttributeError) as e:
                 raise CalibrationError(f"{where}: bad measurements_m ({e!r})") from None

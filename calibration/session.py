@@ -141,12 +141,16 @@ class HandMeasurements:
     MCP heads (metacarpal breadth, thumb excluded). ``finger_lengths`` (optional): chain ->
     length from the knuckle (the top of the MCP joint, finger flexed 90 degrees) to the
     fingertip along the straight finger, for any of thumb, index, middle, ring, little (the
-    sum of the chain's three bones).
+    sum of the chain's three bones). ``palm_length`` (optional): from the wrist crease to
+    the middle finger's knuckle (the top of its MCP joint, finger flexed 90 degrees), along
+    the back of the hand: where the knuckles sit along the hand, which no inertial
+    observation of the wizard's poses sees (every module is on the hand).
     """
 
     hand_length: float
     hand_breadth: float
     finger_lengths: dict[str, float] = field(default_factory=dict)
+    palm_length: float | None = None
 
 
 @dataclass(frozen=True)

@@ -107,3 +107,18 @@ def test_the_flex_step_curls_then_spreads_within_the_take(timing):
     assert abduction[curl].max() < 1e-6 and flexion[curl].max() > 0.5
     assert flexion[spread].max() < 1e-6
     assert abduction[spread, 0].max() > 0.5 and (abduction[spread].max(0) > 0.1).all()
+
+
+def test_the_palm_length_is_the_middle_knuckle_and_leaves_a_finger():
+    from calibration import HandMeasurements, estimate_geometry
+
+    for seed in range(5):
+        pilot = Autopilot(seed)
+        length, breadth = pilot.measurements_mm()
+        palm = pilot.palm_length_mm()
+        g = pilot.true_profile.geometry
+        assert palm == pytest.approx(g.mcp_positions["middle"][0] * 1e3)
+        assert length - palm == pytest.approx(sum(g.bone_lengths["middle"]) * 1e3)
+        # what a person types in passes the geometry's checks
+        m = HandMeasurements(length / 1e3, breadth / 1e3, palm_length=palm / 1e3)
+        assert estimate_geometry(m).quality.passed

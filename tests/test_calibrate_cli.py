@@ -81,6 +81,8 @@ def pty_run(tmp_path_factory):
         child.sendline(length)
         child.expect("Hand breadth, mm")
         child.sendline(breadth)
+        child.expect("Palm length, mm")
+        child.sendline("")  # Enter skips it
         child.expect("Pose 1/6: Flat hand")
         for text in ("waiting for movement", "waiting still", "collecting", "redo pose flat",
                      "attempt 2", "take accepted", "Pose 2/6: Thumb up", "Pose 3/6: Palm up",
@@ -180,6 +182,12 @@ def _run(argv, capsys):
         (["calibrate", "sim://right", "--hand-length", "190", "--hand-breadth", "85",
           "--finger-length", "toe=70"], "unknown chain"),
         (["calibrate", "sim://right", "--person", "a/b"], "path separators"),
+        (["calibrate", "sim://right", "--palm-length", "95"],
+         "--palm-length needs --hand-length"),
+        (["calibrate", "sim://right", "--hand-length", "190", "--hand-breadth", "85",
+          "--palm-length", "40"], "--palm-length 40 mm is outside 60..140 mm"),
+        (["calibrate", "sim://right", "--hand-length", "190", "--hand-breadth", "85",
+          "--palm-length", "130"], "palm / length"),
     ],
 )  # fmt: skip
 def test_usage_errors_exit_2_with_the_reason(argv, message, capsys, tmp_path, monkeypatch):

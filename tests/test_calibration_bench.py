@@ -16,6 +16,7 @@ def test_bench_calibration_smoke():
         capture_output=True, text=True, timeout=120, check=True, cwd=ROOT,
     ).stdout  # fmt: skip
     assert "1 of 1 sessions passed" in out and "grasp: mean ratio estimated / true" in out
+    assert "split method 'filter'" in out and "palm length 3 mm" in out
     row = next(line.split() for line in out.splitlines() if line.strip().startswith("0 "))
     assert row[1] == "yes" and int(row[2]) == 6  # passed, no take redone
     wizard_s, mount_deg, gyro_dps = float(row[3]), float(row[5]), float(row[6])
@@ -33,8 +34,9 @@ def test_bench_calibration_decompose_and_closure_smoke():
     k = next(k for k, line in enumerate(lines) if line.startswith("decomposition"))
     names = lines[k + 1].split()[2:]  # est, then one column per group
     row = dict(zip(names, map(float, lines[k + 2].split()[2:]), strict=True))
-    assert row["est"] > 1.0 and len(names) == 11
-    assert row["geometry"] < min(row["est"], 1.15)  # the true geometry: (nearly) the truth
+    assert row["est"] > 1.0 and len(names) == 15
+    assert row["geometry"] < row["est"]  # the true geometry is better than the estimate
+    assert abs(row["all"] - 1.0) < 1e-3  # every group together is the true profile
     k = next(k for k, line in enumerate(lines) if line.startswith("closure experiment"))
     cl = lines[k + 2].split()
     assert cl[0] == "0" and cl[2] in ("yes", "no") and lines[k + 3].startswith("mean")

@@ -3,10 +3,13 @@ simulator's true profile), with BMI270 noise and realistic hands."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from calibration import (
+    CalibrationError,
     CalibrationSession,
     HandMeasurements,
     PoseSegment,
@@ -118,6 +121,36 @@ def test_geometry_from_measurements():
     CalibrationProfile("left", big, CalibrationProfile.default("left").imus)  # validates
     odd = estimate_geometry(HandMeasurements(0.25, 0.06))
     assert not odd.quality.passed  # a hand 4x longer than broad: re-measure
+
+
+def test_the_palm_length_places_the_knuckles_and_the_rest_is_finger():
+    plain = estimate_geometry(HandMeasurements(0.20, 0.09)).geometry
+    palm = estimate_geometry(HandMeasurements(0.20, 0.09, palm_length=0.104)).geometry
+    assert palm.mcp_positions["middle"][0] == pytest.approx(0.104)
+    assert palm.mcp_positions["middle"][0] + sum(palm.bone_lengths["middle"]) == pytest.approx(0.20)
+    ratio = palm.mcp_positions["index"][0] / plain.mcp_positions["index"][0]
+    assert ratio == pytest.approx(0.104 / (0.095 * 0.20 / REFERENCE_LENGTH))  # every base's x
+    assert palm.mcp_positions["index"][1:] == pytest.approx(plain.mcp_positions["index"][1:])
+    assert palm.bone_lengths["thumb"][0] < plain.bone_lengths["thumb"][0]  # shorter fingers
+    with pytest.raises(CalibrationError, match=r"palm_length.*mm or cm"):
+        estimate_geometry(HandMeasurements(0.19, 0.085, palm_length=95.0))
+    with pytest.raises(CalibrationError, match="not shorter than the hand length"):
+        estimate_geometry(HandMeasurements(0.13, 0.06, palm_length=0.11))
+    odd = estimate_geometry(HandMeasurements(0.19, 0.085, palm_length=0.135))
+    assert not odd.quality.passed and "palm / length" in odd.quality.reason
+
+
+def test_the_palm_length_is_used_by_the_lever_arm_fit():
+    session, res = simulate_session(3, faces=False, measurement_noise_m=0.0, shake_s=3.0)
+    true_palm = res.true_profile.geometry.mcp_positions["middle"][0]
+    for palm in (true_palm - 0.006, true_palm + 0.006):
+        m = replace(session.measurements, palm_length=palm)
+        profile, report = estimate_profile(replace(session, measurements=m))
+        assert profile is not None, report.text()
+        assert profile.quality["leverarm.geometry"] == "pass"  # the fit ran
+        # pulled toward the measurement (prior sd 4 mm): well off the truth, toward the palm
+        got = profile.geometry.mcp_positions["middle"][0]
+        assert (got - true_palm) * (palm - true_palm) > 0
 
 
 def test_bone_lengths_from_true_measurements():

@@ -64,6 +64,8 @@ from oolglove.profile import HandGeometry
 from oolglove.sim.physics import GloveKinematics
 from oolglove.sim.simulator import Simulator
 from oolglove.sim.smooth import ramp_in
+from oolglove.solver.split import SplitParams
+from oolglove.tracker import TrackerParams
 
 DEG = np.pi / 180.0
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "handmotion"
@@ -105,14 +107,25 @@ def profile_errors(est: CalibrationProfile, true: CalibrationProfile) -> dict[st
 
 
 def run_wizard(
-    seed: int, true: CalibrationProfile | None = None, noise_mm: float = 2.0, timing="normal"
+    seed: int,
+    true: CalibrationProfile | None = None,
+    noise_mm: float = 2.0,
+    timing="normal",
+    palm_noise_mm: float | None = 3.0,
 ):
-    """(WizardResult, autopilot, stream seconds, cpu seconds) of one session."""
+    """(WizardResult, autopilot, stream seconds, cpu seconds) of one session; the person
+    measures hand length and breadth (N(0, ``noise_mm``) reading errors) and, unless
+    ``palm_noise_mm`` is None, the palm length (N(0, ``palm_noise_mm``): its end, the
+    knuckle over the joint centre, is less crisp than a fingertip)."""
     side = true.side if true else "right"
     pilot = Autopilot(seed, side, RATE, timing=timing, true_profile=true)
     length, breadth = pilot.measurements_mm()
     e = np.random.default_rng([seed, 91]).normal(0.0, noise_mm, 2)
-    meas = HandMeasurements((length + e[0]) / 1e3, (breadth + e[1]) / 1e3)
+    palm = None
+    if palm_noise_mm is not None:
+        e_palm = np.random.default_rng([seed, 95]).normal(0.0, palm_noise_mm)
+        palm = (pilot.palm_length_mm() + e_palm) / 1e3
+    meas = HandMeasurements((length + e[0]) / 1e3, (breadth + e[1]) / 1e3, palm_length=palm)
     wz = Wizard(pilot.side, meas, TIMINGS[timing])
     cpu = 0.0
     k = 0
@@ -200,19 +213,48 @@ def keypoint_rms(profile: CalibrationProfile, r, t0: float = 1.5) -> float:
 
 #: The decomposition's variants (``--decompose``): the estimated profile with one group of
 #: quantities set to the truth.
-GROUPS = ("finger_bones", "mcp", "mcp_x_shift", "lateral", "thumb_cmc", "thumb", "sensors",
-          "mounts", "geometry", "geometry_but_x_shift")  # fmt: skip
+GROUPS = ("finger_bones", "first_bones", "mcp", "mcp_x_shift", "lateral", "thumb_cmc", "thumb",
+          "sensors", "mounts", "sensor_matrices", "geometry", "geometry_sensors",
+          "geometry_but_x_shift", "all")  # fmt: skip
+#: The sensitivity fields of a module that the wizard does not estimate in full (its five
+#: still faces give a bias and one common accel scale; no gyro scale or cross-axis terms).
+_MATRIX_FIELDS = ("accel_bias", "accel_scale", "accel_matrix", "gyro_matrix")
+
+
+def _imus_from(est: CalibrationProfile, true: CalibrationProfile, fields) -> tuple:
+    return tuple(replace(e, **{f: getattr(t, f) for f in fields})
+                 for e, t in zip(est.imus, true.imus, strict=True))  # fmt: skip
+
+
+def without_matrices(p: CalibrationProfile) -> CalibrationProfile:
+    """``p`` without its full sensitivity matrices (accel: bias and per-axis scale kept; gyro:
+    none): the true profile as far as the wizard's scope could know it."""
+    return replace(p, imus=tuple(replace(m, accel_matrix=None, gyro_matrix=None)
+                                 for m in p.imus))  # fmt: skip
 
 
 def with_truth(est: CalibrationProfile, true: CalibrationProfile, group: str) -> CalibrationProfile:
     """``est`` with one group of quantities set to the truth: ``finger_bones`` the four
-    fingers' bones, ``mcp`` the four finger MCPs, ``mcp_x_shift`` every base (MCPs and thumb
+    fingers' bones, ``first_bones`` every chain's first bone (the split filter's lever),
+    ``mcp`` the four finger MCPs, ``mcp_x_shift`` every base (MCPs and thumb
     CMC) moved along x by the finger MCPs' mean x error (the hand module's position along the
     hand, which only the ruler's hand length pins), ``lateral`` the y (across the hand) of
     every MCP and the thumb CMC, ``thumb_cmc`` the thumb CMC, ``thumb`` the thumb CMC and
-    bones, ``sensors`` the sensor positions, ``mounts`` the mount rotations, ``geometry`` all bases
-    and bones, ``geometry_but_x_shift`` the true geometry moved along x by the estimate's
-    ``mcp_x_shift`` (what is left when all but the hand length is right)."""
+    bones, ``sensors`` the sensor positions, ``mounts`` the mount rotations,
+    ``sensor_matrices`` the accelerometers' bias, scale and cross-axis matrix and the
+    gyroscopes' matrix (scale and cross-axis), ``geometry`` all bases and bones,
+    ``geometry_sensors`` those and the sensor positions, ``geometry_but_x_shift`` the true
+    geometry moved along x by the estimate's ``mcp_x_shift`` (what is left when all but the
+    hand length is right), ``all`` every group together and the gyro biases (the true
+    profile: ratio 1, a check that the groups cover the profile)."""
+    if group == "all":
+        p = with_truth(with_truth(est, true, "geometry_sensors"), true, "mounts")
+        p = with_truth(p, true, "sensor_matrices")
+        return replace(p, imus=_imus_from(p, true, ("gyro_bias",)))
+    if group == "sensor_matrices":
+        return replace(est, imus=_imus_from(est, true, _MATRIX_FIELDS))
+    if group == "geometry_sensors":
+        return with_truth(with_truth(est, true, "geometry"), true, "sensors")
     if group == "geometry_but_x_shift":
         shifted = with_truth(est, true, "mcp_x_shift").geometry
         dx = shifted.mcp_positions["middle"][0] - est.geometry.mcp_positions["middle"][0]
@@ -226,6 +268,8 @@ def with_truth(est: CalibrationProfile, true: CalibrationProfile, group: str) ->
     cmc, bones, imus = np.array(ge.thumb_cmc), dict(ge.bone_lengths), est.imus
     if group in ("finger_bones", "geometry"):
         bones.update({c: gt.bone_lengths[c] for c in CHAINS[1:]})
+    if group == "first_bones":
+        bones = {c: (gt.bone_lengths[c][0], *bones[c][1:]) for c in CHAINS}
     if group in ("mcp", "geometry"):
         mcp = {f: np.array(gt.mcp_positions[f]) for f in FINGERS}
     if group == "mcp_x_shift":
@@ -242,10 +286,9 @@ def with_truth(est: CalibrationProfile, true: CalibrationProfile, group: str) ->
     if group in ("thumb", "geometry"):
         cmc, bones["thumb"] = np.array(gt.thumb_cmc), gt.bone_lengths["thumb"]
     if group == "sensors":
-        imus = tuple(replace(e, position=t.position) for e, t in zip(imus, true.imus, strict=True))
+        imus = _imus_from(est, true, ("position",))
     if group == "mounts":
-        imus = tuple(replace(e, q_segment_sensor=t.q_segment_sensor)
-                     for e, t in zip(imus, true.imus, strict=True))  # fmt: skip
+        imus = _imus_from(est, true, ("q_segment_sensor",))
     if group not in GROUPS:
         raise ValueError(f"group: expected one of {GROUPS}, got {group!r}")
     geom = HandGeometry({f: tuple(v) for f, v in mcp.items()}, tuple(cmc), bones)
@@ -378,19 +421,20 @@ def _hybrid(est: CalibrationProfile, true: CalibrationProfile) -> CalibrationPro
 def _tracker_row(est, meas, lever, true, r) -> dict[str, float]:
     kt = keypoint_rms(true, r)
     ke, km, kh = keypoint_rms(est, r), keypoint_rms(meas, r), keypoint_rms(_hybrid(est, true), r)
-    kl = keypoint_rms(lever, r)
-    return {"est": ke, "meas": km, "lever": kl, "true": kt, "tg": kh, "r_est": ke / kt,
-            "r_meas": km / kt, "r_lever": kl / kt, "r_tg": kh / kt}  # fmt: skip
+    kl, kn = keypoint_rms(lever, r), keypoint_rms(without_matrices(true), r)
+    return {"est": ke, "meas": km, "lever": kl, "true": kt, "tg": kh, "tnm": kn, "r_est": ke / kt,
+            "r_meas": km / kt, "r_lever": kl / kt, "r_tg": kh / kt, "r_tnm": ke / kn}  # fmt: skip
 
 
 _TRACKER_HEAD = (f"{'estimated':>9} {'measured':>9} {'no-spr':>7} {'true':>7} {'est+tg':>7} "
-                 f"{'ratio':>7} {'meas.r':>7} {'nospr.r':>7} {'tg.r':>7}")  # fmt: skip
+                 f"{'true-mx':>7} {'ratio':>7} {'meas.r':>7} {'nospr.r':>7} {'tg.r':>7} "
+                 f"{'r.tmx':>7}")  # fmt: skip
 
 
 def _tracker_line(row: dict[str, float]) -> str:
     return (f"{row['est']:>9.2f} {row['meas']:>9.2f} {row['lever']:>7.2f} {row['true']:>7.2f} "
-            f"{row['tg']:>7.2f} {row['r_est']:>7.3f} {row['r_meas']:>7.3f} "
-            f"{row['r_lever']:>7.3f} {row['r_tg']:>7.3f}")  # fmt: skip
+            f"{row['tg']:>7.2f} {row['tnm']:>7.2f} {row['r_est']:>7.3f} {row['r_meas']:>7.3f} "
+            f"{row['r_lever']:>7.3f} {row['r_tg']:>7.3f} {row['r_tnm']:>7.3f}")  # fmt: skip
 
 
 def _ratio_summary(name: str, rows: list[dict[str, float]]) -> str:
@@ -400,7 +444,8 @@ def _ratio_summary(name: str, rows: list[dict[str, float]]) -> str:
 
     return (f"{name}: mean ratio estimated / true {stat('r_est')}; measured-only geometry "
             f"{stat('r_meas')}; without the spread {stat('r_lever')}; est+tg / true "
-            f"{stat('r_tg')}")  # fmt: skip
+            f"{stat('r_tg')}; estimated / true without its sensor matrices "
+            f"{stat('r_tnm')}")  # fmt: skip
 
 
 def decompose(done, presets, duration: float) -> None:
@@ -470,11 +515,20 @@ def main() -> None:
     ap.add_argument("--decompose", action="store_true",
                     help="simulator scenarios: the ratio with each group of quantities set to "
                     "the truth (GROUPS)")  # fmt: skip
+    ap.add_argument("--no-palm", action="store_true",
+                    help="no palm length measured (hand length and breadth only)")  # fmt: skip
+    ap.add_argument("--palm-noise", type=float, default=3.0,
+                    help="palm length reading error sd, mm")  # fmt: skip
     ap.add_argument("--closure", action="store_true",
                     help="the closure experiment: each estimated profile updated by simulated "
                     "thumb-to-fingertip closures (calibration.closure), on the simulator "
                     "scenarios")  # fmt: skip
     args = ap.parse_args()
+    palm = None if args.no_palm else args.palm_noise
+    split = TrackerParams().split or SplitParams()
+    print(f"tracker: HandTracker(profile) with its default TrackerParams (split method "
+          f"{split.method!r}); ruler errors 2 mm, palm length "
+          f"{'not measured' if palm is None else f'{palm:g} mm'}")  # fmt: skip
 
     keys = ("wizard_s", "cpu_s", "mount_deg", "gyro_dps", "bone_mm", "mcp_mm", "sensor_mm",
             "m_bone_mm", "m_mcp_mm", "m_sens_mm", "bone_f_mm")  # fmt: skip
@@ -484,7 +538,7 @@ def main() -> None:
     print(f"{'seed':>4} {'pass':>5} {'takes':>5} " + " ".join(f"{k:>9}" for k in keys))
     rows, done = [], []
     for seed in range(args.n):
-        res, pilot, stream_s, cpu = run_wizard(seed, timing=args.timing)
+        res, pilot, stream_s, cpu = run_wizard(seed, timing=args.timing, palm_noise_mm=palm)
         if res.profile is None:
             print(f"{seed:>4} {'NO':>5} {len(res.takes):>5}  {res.status}: {res.reason}")
             continue
@@ -538,7 +592,8 @@ def main() -> None:
         for seed in range(n):
             fit = fits[seed % len(fits)]
             true = replace(draw_true_profile(seed + 1000, "right"), geometry=fit.geometry)
-            res, pilot, _, _ = run_wizard(seed + 1000, true, timing=args.timing)
+            res, pilot, _, _ = run_wizard(seed + 1000, true, timing=args.timing,
+                                          palm_noise_mm=palm)  # fmt: skip
             if res.profile is None:
                 print(f"{seed:>4} {fit.name[:24]:>24} {'NO':>5}  {res.reason}")
                 continue

@@ -103,6 +103,13 @@ def add_parser(sub) -> None:
         help="knuckle to fingertip of one finger, mm (repeat)",
     )
     p.add_argument(
+        "--palm-length",
+        type=_mm,
+        metavar="MM",
+        help="wrist crease to the middle finger's knuckle (finger flexed 90 deg), mm: where "
+        "the knuckles sit along the hand, which the poses cannot see",
+    )
+    p.add_argument(
         "--jsonl",
         action="store_true",
         help="machine-readable progress: one JSON event per line on stdout",
@@ -269,6 +276,7 @@ def _measurements(args, face, interactive: bool):
     from calibration import CalibrationError, HandMeasurements, estimate_geometry
 
     length, breadth = args.hand_length, args.hand_breadth
+    palm = getattr(args, "palm_length", None)
     if (length is None) != (breadth is None):
         raise _Usage("give both --hand-length and --hand-breadth, or neither")
     if length is None and interactive:
@@ -279,18 +287,32 @@ def _measurements(args, face, interactive: bool):
             breadth = _ask(face, "Hand breadth, mm (across the knuckles, thumb excluded)")
         if breadth is None:
             length = None
+        elif palm is None:
+            palm = _ask(
+                face,
+                "Palm length, mm (wrist crease to the middle finger's knuckle, finger bent "
+                "90 degrees; Enter to skip)",
+            )
     if length is None:
-        if args.finger_length:
-            raise _Usage("--finger-length needs --hand-length and --hand-breadth")
+        if args.finger_length or palm is not None:
+            what = "--finger-length" if args.finger_length else "--palm-length"
+            raise _Usage(f"{what} needs --hand-length and --hand-breadth")
         return None
-    from calibration.geometry import BREADTH_RANGE, FINGER_RANGE, LENGTH_RANGE
+    from calibration.geometry import BREADTH_RANGE, FINGER_RANGE, LENGTH_RANGE, PALM_RANGE
 
     named = [("--hand-length", length, LENGTH_RANGE), ("--hand-breadth", breadth, BREADTH_RANGE)]
     named += [(f"--finger-length {c}", v, FINGER_RANGE) for c, v in args.finger_length]
+    if palm is not None:
+        named.append(("--palm-length", palm, PALM_RANGE))
     for name, v, (lo, hi) in named:
         if not lo * 1e3 <= v <= hi * 1e3:
             raise _Usage(f"{name} {v:g} mm is outside {lo * 1e3:g}..{hi * 1e3:g} mm")
-    m = HandMeasurements(length / 1e3, breadth / 1e3, {c: v / 1e3 for c, v in args.finger_length})
+    m = HandMeasurements(
+        length / 1e3,
+        breadth / 1e3,
+        {c: v / 1e3 for c, v in args.finger_length},
+        None if palm is None else palm / 1e3,
+    )
     try:
         q = estimate_geometry(m).quality
     except CalibrationError as e:

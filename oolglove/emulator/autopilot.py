@@ -344,6 +344,12 @@ def measurements_mm(profile: CalibrationProfile) -> tuple[float, float]:
     return float(length * 1e3), float(span * BREADTH_OVER_SPAN * 1e3)
 
 
+def palm_length_mm(profile: CalibrationProfile) -> float:
+    """The palm length of a hand (mm): the middle MCP's x, wrist to the middle finger's
+    knuckle (what ``HandMeasurements.palm_length`` means)."""
+    return float(profile.geometry.mcp_positions["middle"][0] * 1e3)
+
+
 def finger_lengths_mm(profile: CalibrationProfile) -> dict[str, float]:
     """Each chain's knuckle-to-tip length (mm): the sum of its three bones (what
     ``HandMeasurements.finger_lengths`` means)."""
@@ -424,6 +430,9 @@ class Autopilot:
 
     def measurements_mm(self) -> tuple[float, float]:
         return measurements_mm(self.true_profile)
+
+    def palm_length_mm(self) -> float:
+        return palm_length_mm(self.true_profile)
 
     def truth(self, t: np.ndarray):
         """The simulator's Truth at script times t (N,) s (keypoints, q_WH, ...)."""
