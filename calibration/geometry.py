@@ -11,10 +11,11 @@ span index-to-little 0.060 m), scaled so that its proportions follow the measure
 * a chain whose length the user measured (knuckle to fingertip, the sum of its three bones)
   has its three bones scaled to that sum, keeping their proportions;
 * with the palm length measured (wrist crease to the middle finger's knuckle) the along-hand
-  scale is split in two: the bases' x (every MCP and the thumb CMC) by ``palm_length /
-  REFERENCE_PALM`` (so the middle MCP sits at the measured palm length), every bone by
-  ``(hand_length - palm_length) / (REFERENCE_LENGTH - REFERENCE_PALM)`` (the middle finger
-  is what the hand length leaves); z keeps ``hand_length / 0.191``.
+  scale is split in two: the middle MCP's x is the inverse-variance mean of the measured
+  palm (``PRIOR_SD.palm_m``) and the scaled skeleton's (``PRIOR_SD.mcp_m``, a person's own
+  proportions), every base's x (MCPs, thumb CMC) scales with it, every bone by what the
+  hand length leaves for the middle finger; z keeps ``hand_length / 0.191``. (The lever-arm
+  fit takes the palm as an observation instead, on the palm-free prior.)
 
 Sources of the reference dimensions (checked against the reports' catalogue entries, not
 re-derived; treat the numbers as approximate): the US Army hand surveys of 1987-88, T. M.
@@ -135,8 +136,10 @@ def estimate_geometry(m: HandMeasurements, side: str = "right") -> GeometryEstim
     sx, sy = length / REFERENCE_LENGTH, breadth / REFERENCE_BREADTH
     px, bx = sx, sx  # along the hand: the bases' x and the bones
     if palm is not None:
-        px = palm / REFERENCE_PALM
-        bx = (length - palm) / (REFERENCE_LENGTH - REFERENCE_PALM)
+        w = PRIOR_SD.mcp_m**2 / (PRIOR_SD.mcp_m**2 + PRIOR_SD.palm_m**2)
+        x_mid = w * palm + (1.0 - w) * REFERENCE_PALM * sx
+        px = x_mid / REFERENCE_PALM
+        bx = (length - x_mid) / (REFERENCE_LENGTH - REFERENCE_PALM)
     scale = np.array([px, sy, sx])
     mcp = {f: tuple(np.array(ref.mcp_positions[f]) * scale) for f in FINGERS}
     cmc = tuple(np.array(ref.thumb_cmc) * scale)

@@ -18,7 +18,7 @@ from calibration import (
     estimate_profile,
     fit_ellipsoid,
 )
-from calibration.geometry import REFERENCE_BREADTH, REFERENCE_LENGTH
+from calibration.geometry import PRIOR_SD, REFERENCE_BREADTH, REFERENCE_LENGTH
 from calibration.simsession import simulate_session
 from oolglove import CalibrationProfile, rotations
 from oolglove.profile import HandGeometry
@@ -126,10 +126,13 @@ def test_geometry_from_measurements():
 def test_the_palm_length_places_the_knuckles_and_the_rest_is_finger():
     plain = estimate_geometry(HandMeasurements(0.20, 0.09)).geometry
     palm = estimate_geometry(HandMeasurements(0.20, 0.09, palm_length=0.104)).geometry
-    assert palm.mcp_positions["middle"][0] == pytest.approx(0.104)
+    x0 = plain.mcp_positions["middle"][0]  # the scaled skeleton's, 0.0995
+    w = PRIOR_SD.mcp_m**2 / (PRIOR_SD.mcp_m**2 + PRIOR_SD.palm_m**2)
+    assert palm.mcp_positions["middle"][0] == pytest.approx(w * 0.104 + (1 - w) * x0)
+    assert x0 < palm.mcp_positions["middle"][0] < 0.104  # between the skeleton and the ruler
     assert palm.mcp_positions["middle"][0] + sum(palm.bone_lengths["middle"]) == pytest.approx(0.20)
     ratio = palm.mcp_positions["index"][0] / plain.mcp_positions["index"][0]
-    assert ratio == pytest.approx(0.104 / (0.095 * 0.20 / REFERENCE_LENGTH))  # every base's x
+    assert ratio == pytest.approx(palm.mcp_positions["middle"][0] / x0)  # every base's x
     assert palm.mcp_positions["index"][1:] == pytest.approx(plain.mcp_positions["index"][1:])
     assert palm.bone_lengths["thumb"][0] < plain.bone_lengths["thumb"][0]  # shorter fingers
     with pytest.raises(CalibrationError, match=r"palm_length.*mm or cm"):
