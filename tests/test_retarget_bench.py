@@ -104,6 +104,16 @@ def test_reference_counts_only_collision_free_witnesses(hand):
     assert r["err"][:, 0].max() < bench.REACH_TOL_M  # the thumb, next to the index: reachable
 
 
+def test_variant_changes_only_what_it_names(hand):
+    cfg, _, _ = hand
+    v = bench.variant(cfg, "collision.margin_m=0.0003; solver.iterations=3")
+    assert v.collision.margin_m == 0.0003 and v.solver.iterations == 3
+    assert v.collision.pairs == cfg.collision.pairs and v.fingertips == cfg.fingertips
+    for bad in ("collision.nope=1", "margin_m=1", "solver.iterations=three", "solver.iterations"):
+        with pytest.raises(SystemExit, match="--variant"):
+            bench.variant(cfg, bad)
+
+
 def test_pinch_engaged_marks_the_thumb_and_that_finger(hand):
     cfg, rt, ev = hand
     q = 0.5 * (rt.lower + rt.upper) / 2 * np.ones(len(rt.lower))

@@ -146,6 +146,25 @@ def _unfiltered(cfg, collision: bool = True):
     return c
 
 
+def variant(cfg, spec: str):
+    """cfg with values changed: ``"section.key=value"``, several joined by ``;`` (section: a
+    dataclass field of the config, e.g. solver or collision; value: a Python literal)."""
+    import ast
+
+    for item in spec.split(";"):
+        path, _, value = item.partition("=")
+        section, _, key = path.strip().partition(".")
+        sub = getattr(cfg, section, None)
+        if not value or not dataclasses.is_dataclass(sub) or not hasattr(sub, key):
+            raise SystemExit(f"--variant {spec!r}: expected section.key=value of the config")
+        try:
+            v = ast.literal_eval(value.strip())
+        except (ValueError, SyntaxError):
+            raise SystemExit(f"--variant {spec!r}: {value!r} is not a Python literal") from None
+        cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(sub, **{key: v})})
+    return cfg
+
+
 def run_ours(cfg, kp: np.ndarray, fs: float) -> dict:
     """Joint angles (N, n) by cfg.joints, wall and CPU time per frame (s), statuses."""
     from oolglove.retarget import DexHandRetargeter
@@ -565,6 +584,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--torch-index-url", default=os.environ.get("OOLGLOVE_TORCH_INDEX_URL"),
                     help="pip index for torch in the dex venv (e.g. the CPU-only one)")  # fmt: skip
     ap.add_argument("--hands", default="oolglove_hand_right,wuji_hand_right")
+    ap.add_argument("--variant", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="an extra row: ours with config values changed (e.g. "
+                    "collision.margin_m=0.0003, or solver.iterations=3;solver.adaptive_"
+                    "iterations=False); repeatable; not a "
+                    "start of the reference, so the other rows stay as they are")  # fmt: skip
     ap.add_argument("--dex-worker", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.dex_worker:
@@ -606,6 +630,8 @@ def main(argv: list[str] | None = None) -> int:
                 for kind, label in (("vector", "dex-vector"), ("DexPilot", "dex-dexpilot")):
                     methods[label] = run_dex(py, kind, rt, cfg, ours["targets"])
             starts.update((k, v["q"]) for k, v in methods.items() if k != "ours")
+            for spec in args.variant:
+                methods[f"ours[{spec}]"] = run_ours(variant(_unfiltered(cfg), spec), kp, fs[name])
             tips = ours["targets"][:, [t.keypoint for t in cfg.fingertips]]
             ref = reference(Reference(cfg, ev), tips, starts)
             posture = human_postures(rt, kp)
@@ -620,9 +646,9 @@ def main(argv: list[str] | None = None) -> int:
             for label, res in methods.items():
                 scores[label] = m = metrics(ev, res, kp, ref["err"], ours, posture)
                 print(fmt_row(hand, name, label, m), flush=True)
-            tol_rows.append(tol_row(hand, name, {k: scores[k] for k in TOL_METHODS
-                                                 if k in scores}))  # fmt: skip
-            tol_methods = [k for k in TOL_METHODS if k in scores]
+            tol_methods = [k for k in (*TOL_METHODS, *(f"ours[{v}]" for v in args.variant))
+                           if k in scores]  # fmt: skip
+            tol_rows.append(tol_row(hand, name, {k: scores[k] for k in tol_methods}))
     if tol_rows:
         print()
         print(tol_header(tol_methods))
