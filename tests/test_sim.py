@@ -303,3 +303,22 @@ def test_presets_that_leave_the_coupling_prior():
     assert np.median(dip_off) < -0.2
     share, _ = got["manipulate"]
     assert share.std() > 0.08
+
+
+def test_calibrated_profile_without_sensor_matrices_keeps_the_accel_diagonal():
+    """`CalibrationResidual(matrices=False)`: what the wizard measures, no cross-axis terms,
+    each accelerometer's true scale per axis (with the scale residual); the default keeps
+    both sensitivity matrices (with the cross-axis residual)."""
+    from dataclasses import replace
+
+    from oolglove.sim.calibrated import CalibrationResidual, calibrated_profile
+
+    true = simulate("still", 0.5, seed=2).true_profile
+    assert all(m.accel_matrix is not None and m.gyro_matrix is not None for m in true.imus)
+    exact = replace(CalibrationResidual.sensors_only(), accel_scale=0.0, matrices=False)
+    plain = calibrated_profile(true, exact)
+    for t, p in zip(true.imus, plain.imus, strict=True):
+        assert p.accel_matrix is None and p.gyro_matrix is None
+        np.testing.assert_allclose(p.accel_scale, np.diag(t.sensitivity()[0]), atol=1e-12)
+    full = calibrated_profile(true, CalibrationResidual.sensors_only())
+    assert all(m.accel_matrix is not None and m.gyro_matrix is not None for m in full.imus)

@@ -31,13 +31,16 @@ class NumpyReference:
         self.lims = filt._lims
         self.l0, self.r, self.base_p0 = filt._geo[:, 0], filt._geo[:, 1:4], filt._geo[:, 4:7]
         self.cumulative = filt.setup.cumulative
-        self.x = np.zeros((5, 6))
-        self.P = np.broadcast_to(np.diag([0.05, 1.0, 10.0, 1.0, 1.0, 1.0]), (5, 6, 6)).copy()
+        self.x = np.zeros((5, 9))
+        t2 = self.p.tilt_sd**2
+        p0 = np.diag([0.05, 1.0, 10.0, 1.0, 1.0, 1.0, t2, t2, t2])
+        self.P = np.broadcast_to(p0, (5, 9, 9)).copy()
         self.hist: list = []
         self.t_state = None
 
     def frames(self, t, R_WH, R_rel, sa, beta, f_W, valid, th0) -> tuple:
-        """The recursion's per-frame inputs (t, A, M, th0, y, u, ok) of n frames."""
+        """The recursion's per-frame inputs (t, A, M, th0, y, u, ok, Hd) of n frames; Hd
+        (n, 5, 3, 3) the measurement's derivative in the chain bone's tilt, -[f_c]x R_WB."""
         n = t.shape[0]
         cs, sn = np.cos(sa), np.sin(sa)
         Rz = np.zeros((n, 5, 3, 3))
@@ -49,20 +52,25 @@ class NumpyReference:
         y = f_W[:, 1:] - f_W[:, :1]
         u = beta / self.cumulative
         ok = np.asarray(valid, bool) & np.isfinite(y).all(-1) & np.isfinite(A).all(-1)
+        R_WB = R_WH[:, None] @ R_rel  # (n, 5, 3, 3) chain bone to W
+        Hd = -np.cross(f_W[:, 1:, :, None], R_WB, axis=2)  # columns: -f_c x (bone axis)
         ok &= np.isfinite(M).all((-1, -2)) & np.isfinite(u) & np.isfinite(th0)
-        return t, A, M, th0, y, u, ok
+        ok &= np.isfinite(Hd).all((-1, -2))
+        return t, A, M, th0, y, u, ok, Hd
 
     def predict(self, dt: float) -> None:
         p = self.p
         a, ar = np.exp(-dt / p.tau), np.exp(-dt / p.rate_tau)
-        F = np.eye(6)
+        F = np.eye(9)
         F[:3, :3] = [[a, dt, 0.5 * dt * dt], [0.0, ar, dt], [0.0, 0.0, ar]]
-        F[3:, 3:] *= np.exp(-dt / p.offset_tau)
-        Q = np.zeros((6, 6))
+        F[3:6, 3:6] *= np.exp(-dt / p.offset_tau)
+        F[6:, 6:] *= np.exp(-dt / p.tilt_tau)
+        Q = np.zeros((9, 9))
         Q[:3, :3] = p.jerk * np.array([[dt**5 / 20, dt**4 / 8, dt**3 / 6],
                                         [dt**4 / 8, dt**3 / 3, dt**2 / 2],
                                         [dt**3 / 6, dt**2 / 2, dt]])  # fmt: skip
-        Q[3:, 3:] = p.offset_rw * dt * np.eye(3)
+        Q[3:6, 3:6] = p.offset_rw * dt * np.eye(3)
+        Q[6:, 6:] = 2.0 * p.tilt_sd**2 / p.tilt_tau * dt * np.eye(3)
         self.x = self.x @ F.T
         ms = self.p.max_share_change
         self.x[:, 0] = np.minimum(np.maximum(self.x[:, 0], -ms), ms)
@@ -93,15 +101,18 @@ class NumpyReference:
             M1v, M1vt = (M1 @ v[..., None])[..., 0], (M1 @ vt[..., None])[..., 0]
             M2v, M2vt = (M2 @ v[..., None])[..., 0], (M2 @ vt[..., None])[..., 0]
             a1, a2 = t1d[:, None], t2d[:, None]
-            h = A2 + M2v + 2.0 * M1vt * a1 - Mv * a1 * a1 + Mvt * a2 + x[:, 3:]
+            Hd = 0.5 * (F1[7] + F2[7])  # (5, 3, 3) at the measurement's time
+            h = A2 + M2v + 2.0 * M1vt * a1 - Mv * a1 * a1 + Mvt * a2 + x[:, 3:6]
+            h = h + (Hd @ x[:, 6:, None])[..., 0]
             dth = M2vt - 2.0 * M1v * a1 - Mvt * a1 * a1 - Mv * a2
             dth1 = 2.0 * M1vt - 2.0 * Mv * a1
             dth2 = Mvt
-            H = np.zeros((5, 3, 6))
+            H = np.zeros((5, 3, 9))
             H[:, :, 0] = dth * u[:, None] + dth1 * u1[:, None] + dth2 * u2[:, None]
             H[:, :, 1] = dth1 * u[:, None] + 2.0 * dth2 * u1[:, None]
             H[:, :, 2] = dth2 * u[:, None]
-            H[:, :, 3:] = np.eye(3)
+            H[:, :, 3:6] = np.eye(3)
+            H[:, :, 6:] = Hd
             rate = np.sqrt((M1 * M1).sum((-1, -2))) / np.sqrt((M * M).sum((-1, -2)))
             ok = F0[6] & F1[6] & F2[6] & (rate + np.abs(th01) > self.p.min_rate)
             PHt = self.P @ np.swapaxes(H, 1, 2)
@@ -125,10 +136,10 @@ class NumpyReference:
             self.x[:, 0] = np.where(ok, m, self.x[:, 0])
 
     def run(self, *args) -> np.ndarray:
-        t, A, M, th0, y, u, ok = self.frames(*args)
+        t, A, M, th0, y, u, ok, Hd = self.frames(*args)
         out = np.empty((t.shape[0], 5))
         for k in range(t.shape[0]):
-            self.hist = [*self.hist[-2:], (t[k], A[k], M[k], th0[k], y[k], u[k], ok[k])]
+            self.hist = [*self.hist[-2:], (t[k], A[k], M[k], th0[k], y[k], u[k], ok[k], Hd[k])]
             if len(self.hist) == 3:
                 F0, F1, F2 = self.hist
                 if self.t_state is not None and F1[0] > self.t_state:
@@ -212,7 +223,7 @@ def test_chunks_equal_one_batch(recorded_inputs):
 
 def test_share_and_limits_hold(recorded_inputs):
     filt, args = recorded_inputs
-    _, _, _, th0, _, u, ok = NumpyReference(filt).frames(*args)
+    _, _, _, th0, _, u, ok, _ = NumpyReference(filt).frames(*args)
     out = _fresh(filt).run(*args)
     m = (out - th0)[ok] / np.where(np.abs(u[ok]) > 1e-9, u[ok], 1.0)
     assert np.all(np.abs(m) <= PARAMS.max_share_change + 1e-12)

@@ -58,3 +58,39 @@ def test_the_filter_finds_a_split_the_prior_gets_wrong():
 def test_bad_settings_are_clear_errors(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         SplitParams(**bad)
+
+
+def test_tilt_states_absorb_uncalibrated_cross_axis_errors():
+    """A profile without the sensors' sensitivity matrices (what the wizard gives: no
+    cross-axis calibration) leaves the fusion orientation errors that follow the motion;
+    their gravity leak is a tilt of the chain bone, which the filter's tilt states take up
+    instead of the share (measured, this session: 1.83 -> 1.50 mm; with the matrices both
+    about 1.0)."""
+    from dataclasses import replace
+
+    from oolglove.sim.simulator import simulate
+
+    r = simulate("grasp", 20.0, realism="realistic", seed=4, imu="bmi270")
+    prof = r.true_profile
+    imus = tuple(
+        replace(m, accel_matrix=None, gyro_matrix=None,
+                accel_scale=tuple(np.diag(m.sensitivity()[0])))  # the scale alone kept
+        for m in prof.imus
+    )  # fmt: skip
+    plain = replace(prof, imus=imus)
+
+    def rms_mm(tilt_sd):
+        params = TrackerParams(split=SplitParams(tilt_sd=tilt_sd))
+        kp = HandTracker(plain, params).process(r.t, r.accel, r.gyro)
+        return np.sqrt((np.linalg.norm(kp - r.keypoints, axis=-1) ** 2).mean(0)).mean() * 1e3
+
+    with_tilt, without = rms_mm(SplitParams().tilt_sd), rms_mm(0.0)
+    assert SplitParams().tilt_sd > 0
+    assert with_tilt < without - 0.2, (with_tilt, without)
+
+
+def test_tilt_settings_are_checked():
+    with pytest.raises(ValueError, match="tilt_sd"):
+        SplitParams(tilt_sd=-0.01)
+    with pytest.raises(ValueError, match="tilt_tau"):
+        SplitParams(tilt_tau=0.0)

@@ -27,7 +27,9 @@ baseline), ``split filter`` (the tracker's filter,
 ``SplitParams(method="window")``), and two oracle bounds from the true
 segment orientations: ``oracle fixed`` (fixed coupling) and ``oracle split`` (true MCP/PIP split,
 the unseen third flexion from the learned prior). Cross-validated: the prior used on recording
-k is fitted on the other recordings only.
+k is fitted on the other recordings only. The tracker's profile has the sensors' calibrated
+sensitivity matrices (`CalibrationResidual.sensors_only`); ``--no-sensor-matrices`` leaves
+them out, as the calibration wizard does (only each accelerometer's scale per axis).
 
 ``--pinch-detail`` also prints, per recording, where the tracker's pinch error comes from: its
 RMS when the unseen joints of one group (index MCP/PIP split, index DIP, thumb CMC/MCP split,
@@ -42,6 +44,7 @@ from __future__ import annotations
 import argparse
 import glob
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -176,18 +179,21 @@ def oracle_angles(r, setup: ChainSetup, true_split: bool) -> np.ndarray:
 
 
 def run_recording(k: int, fits, imu: str, seed: int, detail: dict | None = None,
-                  filter_split: SplitParams | None = None) -> dict:  # fmt: skip
+                  filter_split: SplitParams | None = None,
+                  matrices: bool = True) -> dict:  # fmt: skip
     """Scores of every variant on recording k (prior fitted on the others); ``detail``: a
     dict that receives the pinch attribution and the geometry-correction experiment;
     ``filter_split``: the "split filter" variant's settings (default
-    ``SplitParams(method="filter")``)."""
+    ``SplitParams(method="filter")``); ``matrices``: whether the profile has the sensors'
+    calibrated sensitivity matrices (`CalibrationResidual.matrices`)."""
     fit = fits[k]
     others = [clip_to_limits(f.joint_angles) for j, f in enumerate(fits) if j != k]
     prior = fit_prior(others)  # never sees recording k
     motion = RecordedMotion(fit)
     sim = Simulator(recording=motion, hand_motion="free", imu=imu, seed=seed)
     r = sim.run(motion.recording_span_s[1])
-    profile = calibrated_profile(r.true_profile, CalibrationResidual.sensors_only(), seed=seed)
+    residual = replace(CalibrationResidual.sensors_only(), matrices=matrices)
+    profile = calibrated_profile(r.true_profile, residual, seed=seed)
     t0 = motion.recording_span_s[0]
     keep = r.t >= t0
     kp_true, q_true = r.keypoints[keep], r.joint_angles[keep]
@@ -234,6 +240,9 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--filter-set", default="", metavar="NAME=VALUE,...",
                     help="override SplitParams fields of the 'split filter' variant")  # fmt: skip
+    ap.add_argument("--no-sensor-matrices", action="store_true",
+                    help="profiles without the sensors' sensitivity matrices (what the wizard "
+                         "measures: CalibrationResidual.matrices=False)")  # fmt: skip
     args = ap.parse_args(argv)
     try:
         filter_split = split_params("filter", args.filter_set, "--filter-set")
@@ -255,7 +264,8 @@ def main(argv=None) -> int:
     table, details = [], []
     for k, fit in enumerate(fits):
         detail = {} if args.pinch_detail else None
-        res = run_recording(k, fits, args.imu, args.seed, detail, filter_split)
+        res = run_recording(k, fits, args.imu, args.seed, detail, filter_split,
+                            not args.no_sensor_matrices)  # fmt: skip
         table.append(res)
         details.append(detail)
         for name, s in res.items():

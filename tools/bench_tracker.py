@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -82,20 +83,27 @@ def keypoint_errors(kp: np.ndarray, truth: np.ndarray, window: slice = slice(Non
     return float(rms.mean()), float(rms[TIPS].mean())
 
 
-def session(preset: str, realism: str, duration_s: float, seed: int, imu: str):
+def session(preset: str, realism: str, duration_s: float, seed: int, imu: str,
+            matrices: bool = True):  # fmt: skip
+    """A simulated session and the profile a calibration would give (``matrices``: with the
+    sensors' sensitivity matrices, `CalibrationResidual.matrices`)."""
     r = simulate(preset, duration_s, realism=realism, seed=seed, imu=imu)
-    residual = CalibrationResidual.sensors_only() if realism == "follow_model" else None
+    base = (
+        CalibrationResidual.sensors_only() if realism == "follow_model" else CalibrationResidual()
+    )
+    residual = replace(base, matrices=matrices)
     return r, calibrated_profile(r.true_profile, residual, seed=seed)
 
 
-def accuracy_rows(duration_s: float, seed: int, imu: str, presets=PRESETS, trackers=None):
+def accuracy_rows(duration_s: float, seed: int, imu: str, presets=PRESETS, trackers=None,
+                  matrices: bool = True):  # fmt: skip
     """Per (realism, preset): (mean, tip) errors in mm for each of ``trackers`` (default
     VARIANTS)."""
     trackers = trackers or VARIANTS
     rows = []
     for realism in ("follow_model", "realistic"):
         for preset in presets:
-            r, profile = session(preset, realism, duration_s, seed, imu)
+            r, profile = session(preset, realism, duration_s, seed, imu, matrices)
             errs = [
                 keypoint_errors(HandTracker(profile, p).process(r.t, r.accel, r.gyro), r.keypoints)
                 for p in trackers.values()
@@ -105,14 +113,14 @@ def accuracy_rows(duration_s: float, seed: int, imu: str, presets=PRESETS, track
 
 
 def growth_rows(duration_s: float, seed: int, imu: str, presets=("typing", "grasp"),
-                trackers=None):  # fmt: skip
+                trackers=None, matrices: bool = True):  # fmt: skip
     """Error over the whole, the first and the last minute of long sessions (growth?)."""
     trackers = trackers or VARIANTS
     rows = []
     n_min = 60 * 200  # frames in one minute at 200 Hz
     for realism in ("follow_model", "realistic"):
         for preset in presets:
-            r, profile = session(preset, realism, duration_s, seed, imu)
+            r, profile = session(preset, realism, duration_s, seed, imu, matrices)
             first, last = slice(0, n_min), slice(len(r.t) - n_min, None)
             for name, params in trackers.items():
                 kp = HandTracker(profile, params).process(r.t, r.accel, r.gyro)
@@ -171,6 +179,9 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--split-set", default="", metavar="NAME=VALUE,...",
                     help="override SplitParams fields of 'ours'")  # fmt: skip
+    ap.add_argument("--no-sensor-matrices", action="store_true",
+                    help="profiles without the sensors' sensitivity matrices (what the wizard "
+                         "measures: CalibrationResidual.matrices=False)")  # fmt: skip
     args = ap.parse_args(argv)
     try:
         split = split_params(args.split or SplitParams().method, args.split_set)
@@ -182,10 +193,13 @@ def main(argv=None) -> int:
 
     print(f"Keypoint accuracy, {short:.0f} s sessions, IMU {args.imu}, 200 Hz, seed {args.seed}")
     print(f"ours: {split}")
+    print("profiles: " + ("without" if args.no_sensor_matrices else "with")
+          + " the sensors' sensitivity matrices")  # fmt: skip
     print("mean = mean over keypoints of per-keypoint RMS, tip = fingertip RMS, both mm")
     print(f"{'':26s}" + "".join(f"{name:>18s}" for name in trackers))
     print(f"{'realism':13s} {'preset':12s}" + "        mean   tip" * len(trackers))
-    rows = accuracy_rows(short, args.seed, args.imu, trackers=trackers)
+    matrices = not args.no_sensor_matrices
+    rows = accuracy_rows(short, args.seed, args.imu, trackers=trackers, matrices=matrices)
     for realism, preset, *errs in rows:
         print(f"{realism:13s} {preset:12s}" + "".join(f"{m:12.2f} {t:5.2f}" for m, t in errs))
     for realism in ("follow_model", "realistic"):
@@ -197,7 +211,7 @@ def main(argv=None) -> int:
 
     print(f"\nGrowth over a {long_ / 60:.0f} min session: whole | first minute | last minute "
           "(mean, tip; mm)")  # fmt: skip
-    growth = growth_rows(long_, args.seed, args.imu, trackers=trackers)
+    growth = growth_rows(long_, args.seed, args.imu, trackers=trackers, matrices=matrices)
     for realism, preset, name, whole, first, last in growth:
         print(f"{realism:13s} {preset:8s} {name:11s} {whole[0]:5.2f} {whole[1]:5.2f} | "
               f"{first[0]:5.2f} {first[1]:5.2f} | {last[0]:5.2f} {last[1]:5.2f}")  # fmt: skip

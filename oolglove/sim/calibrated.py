@@ -31,6 +31,11 @@ class CalibrationResidual:
     bone_length: fraction of each bone length. Default 0.02.
     position: MCP / thumb CMC positions, m. Default 0.001.
     mount_deg: rotation of each module's q_segment_sensor, deg per axis. Default 1.0.
+    matrices: whether the sensors' full sensitivity matrices were calibrated (a multi-pose
+        accelerometer and gyro calibration). False: the profile has no matrices, only each
+        accelerometer's scale per axis (the true matrix's diagonal, with the accel_scale
+        residual): what the wizard's on-hand poses measure (docs/calibration.md). Default
+        True.
     """
 
     accel_bias: float = 0.01
@@ -40,6 +45,7 @@ class CalibrationResidual:
     bone_length: float = 0.02
     position: float = 0.001
     mount_deg: float = 1.0
+    matrices: bool = True
 
     @classmethod
     def sensors_only(cls) -> CalibrationResidual:
@@ -76,20 +82,21 @@ def calibrated_profile(
         if res.mount_deg > 0:
             err = rotations.from_rotvec(rng.normal(0.0, np.radians(res.mount_deg), 3))
             q = rotations.normalize(rotations.multiply(q, err))
-        imus.append(
-            replace(
-                m,
-                q_segment_sensor=tuple(q),
-                position=None,
-                gyro_bias=tuple(np.asarray(m.gyro_bias) + rng.normal(0, res.gyro_bias, 3)),
-                accel_bias=tuple(np.asarray(m.accel_bias) + rng.normal(0, res.accel_bias, 3)),
-                accel_scale=tuple(
-                    np.asarray(m.accel_scale) * (1 + rng.normal(0, res.accel_scale, 3))
-                ),
-                accel_matrix=_perturbed(m.accel_matrix, res.cross_axis, rng),
-                gyro_matrix=_perturbed(m.gyro_matrix, res.cross_axis, rng),
-            )
+        scale = np.asarray(m.accel_scale) * (1 + rng.normal(0, res.accel_scale, 3))
+        imu = replace(
+            m,
+            q_segment_sensor=tuple(q),
+            position=None,
+            gyro_bias=tuple(np.asarray(m.gyro_bias) + rng.normal(0, res.gyro_bias, 3)),
+            accel_bias=tuple(np.asarray(m.accel_bias) + rng.normal(0, res.accel_bias, 3)),
+            accel_scale=tuple(scale),
+            accel_matrix=_perturbed(m.accel_matrix, res.cross_axis, rng),
+            gyro_matrix=_perturbed(m.gyro_matrix, res.cross_axis, rng),
         )
+        if not res.matrices:
+            diag = np.diag(m.sensitivity()[0]) * scale / np.asarray(m.accel_scale)
+            imu = replace(imu, accel_scale=tuple(diag), accel_matrix=None, gyro_matrix=None)
+        imus.append(imu)
     return replace(true_profile, geometry=geometry, imus=tuple(imus))
 
 

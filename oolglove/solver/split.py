@@ -100,6 +100,13 @@ class SplitParams:
         which the filter does not update (0.5: a still chain cannot tell a split from an
         offset). Chosen on tools/bench_realmotion.py together with the simulator's
         scenarios (tools/bench_tracker.py), the same settings for both (docs/tracker.md).
+    tilt_sd, tilt_tau: the chain sensor's orientation error the filter estimates beside the
+        split, stationary sd (rad, default 0.01; 0 turns it off) and decay time (s, 3). It
+        stands for what an uncalibrated cross-axis sensitivity (about 0.5-1 % on a BMI270,
+        which the wizard does not estimate) makes of the fused orientation while the finger
+        turns: on simulated grasps with a profile without the sensitivity matrices 1.83 ->
+        1.50 mm; on real recorded motion without them pinch 5.04 -> 4.93 mm, with them 4.76 ->
+        4.83 (docs/tracker.md).
     """
 
     window: int = 100
@@ -114,6 +121,8 @@ class SplitParams:
     accel_sd: float = 0.15
     min_rate: float = 0.5
     offset_tau: float = 0.3
+    tilt_sd: float = 0.01
+    tilt_tau: float = 3.0
 
     def __post_init__(self) -> None:
         if self.method not in ("window", "filter"):
@@ -127,10 +136,14 @@ class SplitParams:
             "max_dt",
             "min_rate",
             "offset_tau",
+            "tilt_tau",
         ):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: expected a positive number, got {v!r}")
+        v = self.tilt_sd
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
+            raise ValueError(f"tilt_sd: expected a number >= 0 (rad), got {v!r}")
 
 
 class SplitEstimator:

@@ -9,10 +9,13 @@ flexion sum (MCP + PIP) and ``th0 = f1(u)`` the coupling prior's first flexion, 
 flexion is ``th = th0 + m u`` (``m``: the deviation of the MCP share from the prior's), and
 the state is
 
-    x = [m, m', m'', b_x, b_y, b_z]
+    x = [m, m', m'', b_x, b_y, b_z, e_x, e_y, e_z]
 
 (share, 1/s, 1/s^2; b, m/s^2, an offset of the measured relative acceleration: gravity
-leaking through the orientation errors of the fusion, which change with the motion). The
+leaking through the orientation errors of the fusion, which change with the motion; e, rad,
+a small rotation error of the chain sensor's fused orientation, in the chain bone's frame:
+its gravity leak ``-[f_c]x R_WB e`` turns with the bone, which a W-frame offset cannot
+follow; a random walk decaying with ``tilt_tau`` s, stationary sd ``tilt_sd`` rad). The
 deviation is a share, as in the window estimator: a straight finger (u ~ 0) has no split to
 get wrong, and its first flexion is the prior's whatever the filter believes (a deviation in
 radians let spread and abduction motion push straight fingers into a hyperextended MCP). The
@@ -67,7 +70,9 @@ from oolglove.hand.limits import JOINT_LOWER, JOINT_UPPER
 from oolglove.solver.chains import ChainSetup
 
 #: Columns of a frame's record per chain (`_filter_frames`' ``hist``).
-_T, _A, _M, _TH0, _Y, _U, _OK, _NCOL = 0, 1, 4, 13, 14, 17, 18, 19
+_T, _A, _M, _TH0, _Y, _U, _OK, _HD, _NCOL = 0, 1, 4, 13, 14, 17, 18, 19, 28
+#: State size: share deviation, rate, acceleration (3), offset (3), tilt (3).
+NX = 9
 
 
 @njit
@@ -102,9 +107,20 @@ def _record(j, t, R_WH, R_rel, sa, beta, f_W, valid, th0, geo, rec):
             rec[c, _M + 3 * i + 2] = l0 * R_WH[j, i, 2]
         rec[c, _TH0] = th0[j, c]
         rec[c, _U] = beta[j, c] / geo[c, 7]
+        f0, f1, f2 = f_W[j, c + 1, 0], f_W[j, c + 1, 1], f_W[j, c + 1, 2]
+        for q in range(3):  # column q of -[f_c]x R_WB: the bone's axis q crossed into f_c
+            b0 = R_WH[j, 0, 0] * R_rel[j, c, 0, q] + R_WH[j, 0, 1] * R_rel[j, c, 1, q]
+            b0 += R_WH[j, 0, 2] * R_rel[j, c, 2, q]
+            b1 = R_WH[j, 1, 0] * R_rel[j, c, 0, q] + R_WH[j, 1, 1] * R_rel[j, c, 1, q]
+            b1 += R_WH[j, 1, 2] * R_rel[j, c, 2, q]
+            b2 = R_WH[j, 2, 0] * R_rel[j, c, 0, q] + R_WH[j, 2, 1] * R_rel[j, c, 1, q]
+            b2 += R_WH[j, 2, 2] * R_rel[j, c, 2, q]
+            rec[c, _HD + q] = -(f1 * b2 - f2 * b1)
+            rec[c, _HD + 3 + q] = -(f2 * b0 - f0 * b2)
+            rec[c, _HD + 6 + q] = -(f0 * b1 - f1 * b0)
         fin = True
-        for q in range(_OK):
-            if not math.isfinite(rec[c, q]):
+        for q in range(_NCOL):
+            if q != _OK and not math.isfinite(rec[c, q]):
                 fin = False
         rec[c, _OK] = 1.0 if (fin and valid[j, c]) else 0.0
 
@@ -117,21 +133,22 @@ def _filter_frames(t, R_WH, R_rel, sa, beta, f_W, valid, th0, geo, hist, n_hist,
     geo (5, 8): per chain the first bone's length, the sensor's position on its bone (3),
     the chain base minus the hand sensor in H (3) and ``cumulative``. hist (3, 5, _NCOL):
     the records (`_record`) of the last frames, the newest last, n_hist (1,) how many of
-    them are set; x (5, 6), P (5, 6, 6), t_state (1,) (NaN: none yet) are updated in place;
+    them are set; x (5, NX), P (5, NX, NX), t_state (1,) (NaN: none yet) are updated in place;
     out (n, 5) receives the first flexions. prm: jerk, tau, rate_tau, offset_rw, accel_sd,
     min_rate, max_dt, max_share, offset_tau; lims (4, 5): lo1, hi1, lo2, hi2."""
     jerk, tau, rate_tau, offset_rw = prm[0], prm[1], prm[2], prm[3]
     r2, min_rate, max_dt, max_share = prm[4] * prm[4], prm[5], prm[6], prm[7]
-    Fm = np.zeros((6, 6))
-    Q = np.zeros((6, 6))
-    H = np.zeros((3, 6))
-    PHt = np.zeros((6, 3))
+    Fm = np.zeros((NX, NX))
+    Q = np.zeros((NX, NX))
+    H = np.zeros((3, NX))
+    PHt = np.zeros((NX, 3))
     S = np.zeros((3, 3))
     Si = np.zeros((3, 3))
-    K = np.zeros((6, 3))
-    KH = np.zeros((6, 6))
-    T6 = np.zeros((6, 6))
-    Pn = np.zeros((6, 6))
+    K = np.zeros((NX, 3))
+    KH = np.zeros((NX, NX))
+    T6 = np.zeros((NX, NX))
+    Pn = np.zeros((NX, NX))
+    tilt_sd, tilt_tau = prm[9], prm[10]
     Md = np.zeros((3, 3, 3))  # M, M', M'' of one chain
     vs = np.zeros((2, 3))  # v, dv/dth
     MV = np.zeros((3, 2, 3))  # (M, M', M'') @ (v, vt)
@@ -149,8 +166,8 @@ def _filter_frames(t, R_WH, R_rel, sa, beta, f_W, valid, th0, geo, hist, n_hist,
             if not math.isnan(t_state[0]) and t1 > t_state[0]:
                 dt = t1 - t_state[0]
                 a, ar = math.exp(-dt / tau), math.exp(-dt / rate_tau)
-                for i in range(6):
-                    for q in range(6):
+                for i in range(NX):
+                    for q in range(NX):
                         Fm[i, q] = 1.0 if (i == q and i >= 3) else 0.0
                         Q[i, q] = 0.0
                 Fm[0, 0], Fm[0, 1], Fm[0, 2] = a, dt, 0.5 * dt * dt
@@ -165,6 +182,10 @@ def _filter_frames(t, R_WH, R_rel, sa, beta, f_W, valid, th0, geo, hist, n_hist,
                 Q[2, 0], Q[2, 1], Q[2, 2] = q3, q2, q1
                 for i in range(3, 6):
                     Q[i, i] = offset_rw * dt
+                at = math.exp(-dt / tilt_tau)
+                for i in range(6, 9):
+                    Fm[i, i] = at
+                    Q[i, i] = 2.0 * tilt_sd * tilt_sd / tilt_tau * dt
                 for c in range(5):
                     x0, x1, x2 = x[c, 0], x[c, 1], x[c, 2]
                     m0 = a * x0 + dt * x1 + 0.5 * dt * dt * x2
@@ -173,16 +194,18 @@ def _filter_frames(t, R_WH, R_rel, sa, beta, f_W, valid, th0, geo, hist, n_hist,
                     x[c, 2] = ar * x2
                     for i in range(3, 6):
                         x[c, i] *= ab
-                    for i in range(6):  # T6 = F P
-                        for q in range(6):
+                    for i in range(6, 9):
+                        x[c, i] *= at
+                    for i in range(NX):  # T6 = F P
+                        for q in range(NX):
                             s = 0.0
-                            for m in range(6):
+                            for m in range(NX):
                                 s += Fm[i, m] * P[c, m, q]
                             T6[i, q] = s
-                    for i in range(6):  # P = T6 F^T + Q
-                        for q in range(6):
+                    for i in range(NX):  # P = T6 F^T + Q
+                        for q in range(NX):
                             s = 0.0
-                            for m in range(6):
+                            for m in range(NX):
                                 s += T6[i, m] * Fm[q, m]
                             P[c, i, q] = s + Q[i, q]
             t_state[0] = t1
@@ -246,37 +269,41 @@ def _filter_frames(t, R_WH, R_rel, sa, beta, f_W, valid, th0, geo, hist, n_hist,
                         H[i, 2] = dd2 * uu
                         for q in range(3, 6):
                             H[i, q] = 1.0 if q - 3 == i else 0.0
+                        for q in range(3):  # the tilt: -[f_c]x R_WB, at the measurement's time
+                            hd = 0.5 * (F1[c, _HD + 3 * i + q] + F2[c, _HD + 3 * i + q])
+                            H[i, 6 + q] = hd
+                            h[i] += hd * x[c, 6 + q]
                         nu[i] = 0.5 * (F1[c, _Y + i] + F2[c, _Y + i]) - h[i]
-                    for i in range(6):
+                    for i in range(NX):
                         for q in range(3):
                             s = 0.0
-                            for m in range(6):
+                            for m in range(NX):
                                 s += P[c, i, m] * H[q, m]
                             PHt[i, q] = s
                     for i in range(3):
                         for q in range(3):
                             s = 0.0
-                            for m in range(6):
+                            for m in range(NX):
                                 s += H[i, m] * PHt[m, q]
                             S[i, q] = s + (r2 if i == q else 0.0)
                     _inv3(S, Si)
-                    for i in range(6):
+                    for i in range(NX):
                         for q in range(3):
                             K[i, q] = PHt[i, 0] * Si[0, q] + PHt[i, 1] * Si[1, q]
                             K[i, q] += PHt[i, 2] * Si[2, q]
-                    for i in range(6):
+                    for i in range(NX):
                         x[c, i] += K[i, 0] * nu[0] + K[i, 1] * nu[1] + K[i, 2] * nu[2]
-                    for i in range(6):
-                        for q in range(6):
+                    for i in range(NX):
+                        for q in range(NX):
                             KH[i, q] = K[i, 0] * H[0, q] + K[i, 1] * H[1, q] + K[i, 2] * H[2, q]
-                    for i in range(6):
-                        for q in range(6):
+                    for i in range(NX):
+                        for q in range(NX):
                             s = 0.0
-                            for m in range(6):
+                            for m in range(NX):
                                 s += KH[i, m] * P[c, m, q]
                             Pn[i, q] = P[c, i, q] - s
-                    for i in range(6):
-                        for q in range(6):
+                    for i in range(NX):
+                        for q in range(NX):
                             P[c, i, q] = Pn[i, q]
                     # m within max_share and what leaves both flexions inside their limits
                     lo, hi = -max_share, max_share
@@ -307,12 +334,15 @@ class SplitFilter:
         self._lims = np.ascontiguousarray(np.stack([lo[:, 0], hi[:, 0], lo[:, 2], hi[:, 2]]))
         p = params
         self._prm = np.array([p.jerk, p.tau, p.rate_tau, p.offset_rw, p.accel_sd, p.min_rate,
-                              p.max_dt, p.max_share_change, p.offset_tau], float)  # fmt: skip
+                              p.max_dt, p.max_share_change, p.offset_tau, p.tilt_sd,
+                              p.tilt_tau], float)  # fmt: skip
         self.reset()
 
     def reset(self) -> None:
-        self.x = np.zeros((5, 6))
-        self.P = np.broadcast_to(np.diag([0.05, 1.0, 10.0, 1.0, 1.0, 1.0]), (5, 6, 6)).copy()
+        self.x = np.zeros((5, NX))
+        t2 = self.params.tilt_sd**2
+        p0 = np.diag([0.05, 1.0, 10.0, 1.0, 1.0, 1.0, t2, t2, t2])
+        self.P = np.broadcast_to(p0, (5, NX, NX)).copy()
         self._hist = np.zeros((3, 5, _NCOL))  # the records of the last three frames
         self._n_hist = np.zeros(1, np.int64)
         self._t_state = np.array([np.nan])  # time of the state (the centre of its last update)
