@@ -4,6 +4,7 @@ same hand, same run.
     .venv/bin/python tools/bench_retarget.py                  # both hands, all recordings
     .venv/bin/python tools/bench_retarget.py --quick          # a smoke run
     .venv/bin/python tools/bench_retarget.py --no-dex         # ours only (no extra venv)
+    .venv/bin/python tools/bench_retarget.py --variant collision.margin_m=0.0005  # + a row
 
 Inputs: the real recordings in ``../shared/data/handmotion/`` (``--data``; optical motion
 capture at 120 Hz, keypoints turned into the hand frame H as DESIGN.md section 3 defines it)
