@@ -138,3 +138,16 @@ def test_bad_inputs():
         estimate_profile("session.npz")
     report = estimate_profile(CalibrationSession([]))[1]
     assert not report.passed and report.failures[0].name == "flat"
+
+
+def test_the_session_metadata_keeps_the_palm_length():
+    from calibration.recording import SessionInfo
+
+    m = HandMeasurements(0.19, 0.085, {"index": 0.07}, palm_length=0.094)
+    back = SessionInfo.from_json(SessionInfo("right", "ada", m).to_json(), "x.mcap")
+    assert back.measurements == m
+    older = SessionInfo("left", "bo", HandMeasurements(0.18, 0.08)).to_json()
+    assert SessionInfo.from_json(older, "x.mcap").measurements.palm_length is None
+    bad = older.replace('"palm_length": null', '"palm_length": "long"')
+    with pytest.raises(CalibrationError, match="bad measurements_m"):
+        SessionInfo.from_json(bad, "x.mcap")
