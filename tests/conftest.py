@@ -1,5 +1,12 @@
-"""Suite-wide set-up: the compiled kernels are built (or loaded from numba's disk cache) once,
-before any test starts a process that needs them.
+"""Suite-wide set-up: Ctrl-C reaches the processes the tests start, and the compiled kernels
+are built (or loaded from numba's disk cache) once, before any test starts a process that
+needs them.
+
+A suite started in the background by a non-interactive shell (``(make test &)``) inherits
+SIGINT ignored, and so would every process it starts: the CLIs' Ctrl-C tests (the summary on
+Ctrl-C, no partial profile) would then fail for a reason that is not theirs.
+`pytest_configure` gives the suite the default handler back, which its children then inherit
+as the default action.
 
 On a clean clone the first `HandTracker` compiles the tracker's kernels (about 15 s idle,
 more on a loaded machine) and the first `DexHandRetargeter` the retargeter's. A test that
@@ -10,8 +17,15 @@ kernel in the on-disk cache, which later processes load in well under a second.
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 import pytest
+
+
+def pytest_configure(config):
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session", autouse=True)
