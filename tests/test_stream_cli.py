@@ -72,8 +72,15 @@ def _start(*args):
 
 
 def _stop(p, sig):
+    """Send sig and wait up to 20 s; a streamer that does not stop is killed (never left
+    running after the test) and the test fails saying so."""
     p.send_signal(sig)
-    out, err = p.communicate(timeout=20)
+    try:
+        out, err = p.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        _, err = p.communicate()
+        pytest.fail(f"the streamer did not stop within 20 s of {sig!r}; stderr: {err[-2000:]}")
     return p.returncode, out, err
 
 
