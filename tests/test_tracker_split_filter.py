@@ -66,18 +66,16 @@ def test_tilt_states_absorb_uncalibrated_cross_axis_errors():
     their gravity leak is a tilt of the chain bone, which the filter's tilt states take up
     instead of the share (measured, this session: 1.83 -> 1.50 mm; with the matrices both
     about 1.0)."""
-    from dataclasses import replace
-
+    from oolglove.sim.calibrated import CalibrationResidual, calibrated_profile
     from oolglove.sim.simulator import simulate
 
     r = simulate("grasp", 20.0, realism="realistic", seed=4, imu="bmi270")
-    prof = r.true_profile
-    imus = tuple(
-        replace(m, accel_matrix=None, gyro_matrix=None,
-                accel_scale=tuple(np.diag(m.sensitivity()[0])))  # the scale alone kept
-        for m in prof.imus
+    # the true profile, less its matrices (each accelerometer's true scale per axis kept)
+    exact = CalibrationResidual(
+        accel_bias=0.0, gyro_bias=0.0, accel_scale=0.0, cross_axis=0.0,
+        bone_length=0.0, position=0.0, mount_deg=0.0, matrices=False,
     )  # fmt: skip
-    plain = replace(prof, imus=imus)
+    plain = calibrated_profile(r.true_profile, exact)
 
     def rms_mm(tilt_sd):
         params = TrackerParams(split=SplitParams(tilt_sd=tilt_sd))

@@ -82,19 +82,19 @@ def calibrated_profile(
         if res.mount_deg > 0:
             err = rotations.from_rotvec(rng.normal(0.0, np.radians(res.mount_deg), 3))
             q = rotations.normalize(rotations.multiply(q, err))
-        scale = np.asarray(m.accel_scale) * (1 + rng.normal(0, res.accel_scale, 3))
+        scale_error = 1 + rng.normal(0, res.accel_scale, 3)
         imu = replace(
             m,
             q_segment_sensor=tuple(q),
             position=None,
             gyro_bias=tuple(np.asarray(m.gyro_bias) + rng.normal(0, res.gyro_bias, 3)),
             accel_bias=tuple(np.asarray(m.accel_bias) + rng.normal(0, res.accel_bias, 3)),
-            accel_scale=tuple(scale),
+            accel_scale=tuple(np.asarray(m.accel_scale) * scale_error),
             accel_matrix=_perturbed(m.accel_matrix, res.cross_axis, rng),
             gyro_matrix=_perturbed(m.gyro_matrix, res.cross_axis, rng),
         )
         if not res.matrices:
-            diag = np.diag(m.sensitivity()[0]) * scale / np.asarray(m.accel_scale)
+            diag = np.diag(m.sensitivity()[0]) * scale_error
             imu = replace(imu, accel_scale=tuple(diag), accel_matrix=None, gyro_matrix=None)
         imus.append(imu)
     return replace(true_profile, geometry=geometry, imus=tuple(imus))
