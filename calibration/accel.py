@@ -75,14 +75,30 @@ def fit_ellipsoid(
     g: float = GRAVITY,
     name: str = "accel",
     bias_only: bool = False,
+    matrix: np.ndarray | None = None,
 ) -> AccelEstimate:
     """Fit bias and matrix to still means ``m`` (K, 3) m/s^2 of one module (see the module
     docstring). ``bias_only``: the bias and one common scale (``A = s I``, 4 parameters), for
     the wizard's five still poses (too few for a diagonal ``A``); the per-axis scale errors
-    (about 0.4 %) then stay in the bias along axes seen in one sense only. Raises
-    :class:`CalibrationError` with fewer poses than parameters."""
+    (about 0.4 %) then stay in the bias along axes seen in one sense only. ``matrix``: the
+    sensitivity matrix ``M`` (3, 3) known from an earlier calibration (a glove's sensor
+    calibration, done off the hand): only the bias is fitted (3 parameters; the bias drifts
+    between power-ups, the matrix does not). Raises :class:`CalibrationError` with fewer poses
+    than parameters."""
     m = np.asarray(m, float)
-    n_par = 4 if bias_only else 3 + (6 if cross_axis else 3)
+    known = None
+    if matrix is not None:
+        known = np.asarray(matrix, float)
+        if known.shape != (3, 3) or not np.isfinite(known).all():
+            raise CalibrationError(f"{name}: a known matrix must be a finite (3, 3), got {known!r}")
+        if np.linalg.cond(known) > 10.0:
+            raise CalibrationError(
+                f"{name}: the known matrix is not a sensitivity matrix "
+                f"(condition {np.linalg.cond(known):.3g}, expected near 1)"
+            )
+        known = np.linalg.inv(known)
+        cross_axis, bias_only = bool(np.any(known != np.diag(np.diag(known)))), False
+    n_par = 3 if known is not None else 4 if bias_only else 3 + (6 if cross_axis else 3)
     if m.ndim != 2 or m.shape[1] != 3:
         raise CalibrationError(f"{name}: still means must be (K, 3), got {m.shape}")
     if len(m) < n_par:
@@ -93,6 +109,8 @@ def fit_ellipsoid(
         )
 
     def unpack(p):
+        if known is not None:
+            return p[:3], known
         a = np.zeros((3, 3))
         if bias_only:
             a[np.diag_indices(3)] = p[3]
@@ -113,6 +131,8 @@ def fit_ellipsoid(
         u = d @ a.T
         un = u / np.linalg.norm(u, axis=1, keepdims=True)
         jb = -un @ a
+        if known is not None:
+            return jb
         if bias_only:
             cols = [np.sum(un * d, axis=1)]
         elif cross_axis:
@@ -121,8 +141,9 @@ def fit_ellipsoid(
             cols = [un[:, i] * d[:, i] for i in range(3)]
         return np.column_stack([jb, *cols])
 
-    scale0 = [1.0] if bias_only else [1.0, 1.0, 1.0]
-    p0 = np.concatenate([np.zeros(3), scale0, np.zeros(3 if cross_axis and not bias_only else 0)])
+    scale0 = [] if known is not None else [1.0] if bias_only else [1.0, 1.0, 1.0]
+    n_cross = 3 if cross_axis and not bias_only and known is None else 0
+    p0 = np.concatenate([np.zeros(3), scale0, np.zeros(n_cross)])
     sol = least_squares(resid, p0, jac=jac, method="lm", xtol=1e-12, ftol=1e-12)
     b, a = unpack(sol.x)
     j = jac(sol.x)
@@ -158,20 +179,28 @@ def estimate_accel(
     g: float = GRAVITY,
     params: StillParams = DEFAULT_STILL,
     bias_only: bool = False,
+    matrices: Sequence[np.ndarray] | None = None,
 ) -> tuple[list[AccelEstimate], list[Quality]]:
     """Per module (6) accel fits from the ``face`` segments, and the still qualities of the
     faces. ``cross_axis``: fit the symmetric matrix (None: when there are >= 12 still
     orientations). ``bias_only``: bias and one common scale (>= 4 orientations; the wizard's
-    five still poses)."""
+    five still poses). ``matrices``: six known sensitivity matrices (a sensor calibration):
+    only the biases are fitted (>= 3 orientations)."""
     means, quals = still_means(segments, params)
+    if matrices is not None and len(matrices) != 6:
+        raise CalibrationError(f"matrices: six known accel matrices, got {len(matrices)}")
     if cross_axis is None:
         cross_axis = len(means) >= 12 and not bias_only
-    n_par = 4 if bias_only else 9 if cross_axis else 6
+    n_par = 3 if matrices is not None else 4 if bias_only else 9 if cross_axis else 6
     if len(means) < n_par:
         raise CalibrationError(
             f"six-face procedure: only {len(means)} still orientations of {len(segments)} face "
             f"poses (need {n_par}); redo the faces that failed: "
             + "; ".join(q.reason for q in quals if not q.passed)
         )
-    fits = [fit_ellipsoid(means[:, i], cross_axis, g, f"accel[{i}]", bias_only) for i in range(6)]
+    fits = [
+        fit_ellipsoid(means[:, i], cross_axis, g, f"accel[{i}]", bias_only,
+                      None if matrices is None else matrices[i])
+        for i in range(6)
+    ]  # fmt: skip
     return fits, quals

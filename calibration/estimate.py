@@ -91,6 +91,18 @@ def coupling_flex_functions(side: str):
     return ChainSetup.from_profile(CalibrationProfile.default(side), default_prior()).flex_functions
 
 
+def _known_matrices(sensors: CalibrationProfile):
+    """(six accel matrices, six gyro matrices or None) of a sensor-calibration profile."""
+    if not isinstance(sensors, CalibrationProfile):
+        raise CalibrationError(f"sensors: expected a CalibrationProfile, got {sensors!r}")
+    imus = sorted(sensors.imus, key=lambda m: m.index)
+    accel = [np.array(m.accel_matrix, float) if m.accel_matrix is not None
+             else np.diag(np.array(m.accel_scale, float)) for m in imus]  # fmt: skip
+    gyro = [None if m.gyro_matrix is None else np.array(m.gyro_matrix, float)
+            for m in imus]  # fmt: skip
+    return accel, gyro
+
+
 def estimate_profile(
     session: CalibrationSession,
     segments: tuple[str, ...] = DEFAULT_SEGMENTS,
@@ -103,13 +115,18 @@ def estimate_profile(
     leverarm_params: LeverArmParams = DEFAULT_LEVERARM,
     flexarm: bool = True,
     flexarm_params: FlexArmParams = DEFAULT_FLEXARM,
+    sensors: CalibrationProfile | None = None,
 ) -> tuple[CalibrationProfile | None, CalibrationReport]:
     """Estimate a profile from a session (see the module docstring). ``segments``: the mount
     segment of each module (module 0 must be on ``hand``; the others on a bone of their
     chain, each parallel to H in the flat pose). ``accel_bias_only``: fit the accelerometers'
     bias and one common scale from the faces (the wizard's five still poses, too few for
     per-axis scales). ``leverarm``: use the ``shake`` take, if any (False: the geometry from
-    the measurements alone, a baseline)."""
+    the measurements alone, a baseline).
+    ``sensors``: a profile of the same glove whose sensitivity matrices are known (a sensor
+    calibration off the hand, or the maker's): its accelerometer matrices (or per-axis
+    scales) are kept and only the biases fitted from the faces, and its gyroscope matrices
+    are used as they are (the session's own gyro estimates are then not used)."""
     if not isinstance(session, CalibrationSession):
         raise CalibrationError(f"session: expected a CalibrationSession, got {session!r}")
     if len(segments) != 6 or segments[0] != "hand":
@@ -127,9 +144,17 @@ def estimate_profile(
     bias = gb.bias if np.all(np.isfinite(gb.bias)) else np.zeros((6, 3))
     faces = session.poses("face")
     fits: list[AccelEstimate] | None = None
+    known_accel = known_gyro = None
+    if sensors is not None:
+        known_accel, known_gyro = _known_matrices(sensors)
+        n_gyro = float(sum(m is not None for m in known_gyro))
+        why = "sensitivity matrices from a sensor calibration"
+        qs.append(Quality("sensors", True, {"gyro_matrices": n_gyro}, why))
     if faces:
         try:
-            fits, face_q = estimate_accel(faces, cross_axis, g, still, accel_bias_only)
+            fits, face_q = estimate_accel(faces, cross_axis, g, still,
+                                          accel_bias_only and known_accel is None,
+                                          known_accel)  # fmt: skip
             qs.extend(q for q in face_q if not q.passed)  # a face not held still: redo it
             qs.extend(f.quality for f in fits)
         except CalibrationError as e:
@@ -158,6 +183,7 @@ def estimate_profile(
         geometry = HandGeometry.average_adult(session.side)
         qs.append(Quality("geometry", True, {}, "not run: no measurements; average adult hand"))
     positions: list[tuple | None] = [None] * 6
+    gyro_matrices: list[np.ndarray | None] = [None] * 6
     shake = session.pose("shake")
     if not leverarm or shake is None:
         why = "not run: no shake take" if leverarm else "not run (leverarm=False)"
@@ -220,6 +246,10 @@ def estimate_profile(
             kw = {"accel_bias": tuple(f.bias), "accel_scale": tuple(f.scale)}
             if f.cross_axis:
                 kw["accel_matrix"] = tuple(map(tuple, f.matrix))
+        if known_gyro is not None:
+            gyro_matrices[i] = known_gyro[i]
+        if gyro_matrices[i] is not None:
+            kw["gyro_matrix"] = tuple(map(tuple, gyro_matrices[i]))
         imus.append((i, segments[i], tuple(mounts[i].q_segment_sensor), tuple(bias[i]), kw))
     try:
         report.candidate = CalibrationProfile(
