@@ -27,7 +27,7 @@ def test_bench_calibration_decompose_and_closure_smoke():
     out = subprocess.run(
         [sys.executable, str(ROOT / "tools" / "bench_calibration.py"), "--n", "1",
          "--presets", "grasp", "--duration", "3", "--no-realmotion", "--timing", "fast",
-         "--decompose", "--closure"],
+         "--decompose", "--closure", "--geometry-sensitivity"],
         capture_output=True, text=True, timeout=300, check=True, cwd=ROOT,
     ).stdout  # fmt: skip
     lines = out.splitlines()
@@ -37,6 +37,9 @@ def test_bench_calibration_decompose_and_closure_smoke():
     assert row["est"] > 1.0 and len(names) == 15
     assert row["geometry"] < row["est"]  # the true geometry is better than the estimate
     assert abs(row["all"] - 1.0) < 1e-3  # every group together is the true profile
+    k = next(k for k, line in enumerate(lines) if line.startswith("geometry sensitivity"))
+    sens = [float(v) for v in lines[k + 2].split()[3:]]  # 0.25, 0.5, 1, 2 mm
+    assert len(sens) == 4 and sens[-1] > max(1.2, sens[0])  # 2 mm off costs more than 0.25
     k = next(k for k, line in enumerate(lines) if line.startswith("closure experiment"))
     cl = lines[k + 2].split()
     assert cl[0] == "0" and cl[2] in ("yes", "no") and lines[k + 3].startswith("mean")

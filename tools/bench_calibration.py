@@ -36,6 +36,8 @@ rms errors (3-D), ``m_*`` the same for the measured-only geometry.
 
 ``--decompose``: on the simulator scenarios, the ratio with one group of the estimated
 profile's quantities set to the truth (`GROUPS`, :func:`with_truth`): what each costs.
+``--geometry-sensitivity``: the true profile with only its bases (MCPs, thumb CMC) off by
+N(0, 0.25 .. 2 mm) per axis: what the 10 % target asks of the geometry (:func:`with_base_error`).
 ``--closure``: the closure experiment (`calibration.closure`): the estimated profile updated
 by a simulated take in which the true hand touches the thumb tip to each fingertip it can
 reach (a person's own joint split, 2 mm contact offsets; and an ideal variant without
@@ -448,6 +450,49 @@ def _ratio_summary(name: str, rows: list[dict[str, float]]) -> str:
             f"{stat('r_tnm')}")  # fmt: skip
 
 
+#: ``--geometry-sensitivity``: sd (m, per axis) of the error put on every base (the four MCPs
+#: and the thumb CMC) of the true profile, all else exact.
+SENSITIVITY_SD = (0.25e-3, 0.5e-3, 1e-3, 2e-3)
+
+
+def with_base_error(true: CalibrationProfile, sd: float, rng) -> CalibrationProfile:
+    """The true profile with each MCP and the thumb CMC moved by N(0, ``sd``) m per axis (the
+    middle MCP along x only: it defines H's x axis), everything else exact."""
+    g = true.geometry
+
+    def moved(p, along_x_only=False):
+        d = rng.normal(0.0, sd, 3)
+        if along_x_only:
+            d[1:] = 0.0
+        return tuple(np.add(p, d))
+
+    geom = HandGeometry({f: moved(v, f == "middle") for f, v in g.mcp_positions.items()},
+                        moved(g.thumb_cmc), dict(g.bone_lengths))  # fmt: skip
+    return replace(true, geometry=geom)
+
+
+def geometry_sensitivity(done, presets, duration: float) -> None:
+    """What the 10 % target asks of the geometry: the ratio to the true profile when only its
+    bases are off by N(0, sd) per axis (:data:`SENSITIVITY_SD`), sensors, mounts, bones and
+    sensor positions exact; per seed and preset, and the means."""
+    print(f"\ngeometry sensitivity: ratio to the true profile with only its bases (MCPs, "
+          f"thumb CMC) off by N(0, sd) per axis ({duration:g} s sessions)")  # fmt: skip
+    print(f"{'seed':>4} {'preset':>8} {'true mm':>8} "
+          + " ".join(f"{f'{sd * 1e3:g} mm':>9}" for sd in SENSITIVITY_SD))  # fmt: skip
+    acc = {p: [] for p in presets}
+    for seed, _, _, _, true in done:
+        for preset in presets:
+            r = simulated_session(true, preset, duration, seed)
+            kt = keypoint_rms(true, r)
+            rng = np.random.default_rng([seed, 17])
+            row = [keypoint_rms(with_base_error(true, sd, rng), r) / kt for sd in SENSITIVITY_SD]
+            acc[preset].append(row)
+            print(f"{seed:>4} {preset:>8} {kt:>8.2f} " + " ".join(f"{v:>9.3f}" for v in row))
+    for preset in presets:
+        m = np.mean(acc[preset], axis=0)
+        print(f"mean {preset:>8} {'':>8} " + " ".join(f"{v:>9.3f}" for v in m))
+
+
 def decompose(done, presets, duration: float) -> None:
     """The ratio estimated / true with each group of quantities set to the truth
     (:func:`with_truth`), per seed and preset, and the means."""
@@ -519,6 +564,10 @@ def main() -> None:
                     help="no palm length measured (hand length and breadth only)")  # fmt: skip
     ap.add_argument("--palm-noise", type=float, default=3.0,
                     help="palm length reading error sd, mm")  # fmt: skip
+    ap.add_argument("--geometry-sensitivity", action="store_true",
+                    help="simulator scenarios: the ratio of the true profile with only its "
+                    "bases off by 0.25-2 mm (what the 10 %% target asks of the "
+                    "geometry)")  # fmt: skip
     ap.add_argument("--closure", action="store_true",
                     help="the closure experiment: each estimated profile updated by simulated "
                     "thumb-to-fingertip closures (calibration.closure), on the simulator "
@@ -575,6 +624,8 @@ def main() -> None:
             print(_ratio_summary(preset, per[preset]))
         if args.decompose:
             decompose(done, presets, args.duration)
+        if args.geometry_sensitivity:
+            geometry_sensitivity(done, presets, args.duration)
         if args.closure:
             closure_experiment(done, presets, args.duration)
 
