@@ -652,11 +652,21 @@ def main() -> None:
             e, m = profile_errors(est, true), profile_errors(meas, true)
             r = recorded_session(true, fit, seed, args.real_duration)
             row = _tracker_row(est, meas, no_spread(res), true, r)
+            if args.geometry_sensitivity:
+                rng = np.random.default_rng([seed, 17])
+                row["sens"] = [keypoint_rms(with_base_error(true, sd, rng), r) / row["true"]
+                               for sd in SENSITIVITY_SD]  # fmt: skip
             real.append(row)
             print(f"{seed:>4} {fit.name[:24]:>24} {'yes':>5} {e['mount_deg']:>6.2f} "
                   f"{e['mcp_mm']:>5.1f} {m['mcp_mm']:>5.1f} " + _tracker_line(row))  # fmt: skip
         if real:
             print(_ratio_summary("real motion", real))
+        if real and args.geometry_sensitivity:
+            m = np.mean([r["sens"] for r in real], axis=0)
+            print("real motion, geometry sensitivity (the true profile with only its bases off "
+                  "by N(0, sd) per axis), mean ratio: "
+                  + ", ".join(f"{sd * 1e3:g} mm {v:.3f}"
+                              for sd, v in zip(SENSITIVITY_SD, m, strict=True)))  # fmt: skip
 
 
 if __name__ == "__main__":
