@@ -30,8 +30,14 @@ from oolglove.hand.names import N_MODULES
 #: zero); ``face`` (the optional six-face procedure: the glove held still in one of six or
 #: more orientations; name each ``face`` or ``face_<k>``); ``shake`` (the hand held rigid,
 #: fingers straight and together, turned and shaken briskly: the lever arms,
-#: :mod:`calibration.leverarm`).
-POSES = ("flat", "vertical", "flex", "face", "shake", "spread")
+#: :mod:`calibration.leverarm`); ``spread`` (the fingers, straight, spread apart and
+#: together: :mod:`calibration.spread`); ``turn`` (the whole hand turning from one still
+#: pose to the next, still at both ends, e.g. the wizard's ``turn_<k>`` from the end of
+#: pose k-1's take to the start of pose k's: the gyro matrices, :mod:`calibration.turns`;
+#: name each ``turn`` or ``turn_<k>``).
+POSES = ("flat", "vertical", "flex", "face", "shake", "spread", "turn")
+#: The pose kinds whose segments may carry a ``_<k>`` suffix (``face_3``, ``turn_2``).
+NUMBERED = ("face", "turn")
 
 
 class CalibrationError(ValueError):
@@ -61,8 +67,8 @@ class Quality:
 
 @dataclass(frozen=True)
 class PoseSegment:
-    """One recorded pose: ``name`` (one of :data:`POSES`, ``face`` may carry a ``_k``
-    suffix), ``t`` (N,) s increasing, ``accel`` (N, 6, 3) m/s^2, ``gyro`` (N, 6, 3) rad/s,
+    """One recorded pose: ``name`` (one of :data:`POSES`; ``face`` and ``turn`` may carry a
+    ``_k`` suffix), ``t`` (N,) s increasing, ``accel`` (N, 6, 3) m/s^2, ``gyro`` (N, 6, 3) rad/s,
     ``temperature`` optional (N,) or (N, 6) degrees Celsius."""
 
     name: str
@@ -74,8 +80,8 @@ class PoseSegment:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or self.kind not in POSES:
             raise CalibrationError(
-                f"pose name {self.name!r}: expected one of {', '.join(POSES)} (face may be "
-                f"face_<k>)"
+                f"pose name {self.name!r}: expected one of {', '.join(POSES)} (face and turn "
+                f"may be face_<k>, turn_<k>)"
             )
         t = _array(self.t, f"{self.name}.t")
         if t.ndim != 1 or len(t) < 2:
@@ -119,9 +125,11 @@ class PoseSegment:
 
     @property
     def kind(self) -> str:
-        """The pose name without a ``_k`` suffix (``face_3`` -> ``face``)."""
-        if self.name.startswith("face_") and self.name[5:].isdigit():
-            return "face"
+        """The pose name without a ``_k`` suffix (``face_3`` -> ``face``, ``turn_2`` ->
+        ``turn``)."""
+        head, sep, k = self.name.partition("_")
+        if sep and head in NUMBERED and k.isdigit():
+            return head
         return self.name
 
     @property

@@ -181,6 +181,29 @@ class _ScriptedFingers:
         return out
 
 
+#: Seconds of each still pose at either end of a simulated turn segment (the wizard's turns
+#: begin with the previous take's last 0.5 s and end after 0.5 s of stillness).
+TURN_END_S = 0.5
+_MOVING = ("shake", "flex", "spread")
+
+
+def _turn_segments(steps, sched: _Schedule, res: SimResult, skip) -> list[PoseSegment]:
+    """The turns between consecutive still poses (see :func:`simulate_session`)."""
+    out = []
+    for k in range(len(steps) - 1):
+        a, b = steps[k], steps[k + 1]
+        if {a.name, b.name} & set(skip) or a.name in _MOVING or b.name in _MOVING:
+            continue
+        if rotations.angle_between(a.q_rel, b.q_rel) < np.radians(1.0):
+            continue
+        t0 = max(sched.window(k)[0], sched.window(k)[1] - 0.1 - TURN_END_S)
+        t1 = min(sched.window(k + 1)[1], sched.window(k + 1)[0] + 0.1 + TURN_END_S)
+        sel = (res.t >= t0) & (res.t < t1)
+        name = f"turn_{len(out) + 1}"
+        out.append(PoseSegment(name, res.t[sel], res.accel[sel], res.gyro[sel]))
+    return out
+
+
 def measurements_of(profile: CalibrationProfile, noise_m: float = 0.0, seed: int = 0):
     """The ruler measurements of a (true) hand, with N(0, ``noise_m``) reading errors: hand
     length (middle MCP x plus the middle finger's bones) and breadth (the MCP centre span
@@ -211,12 +234,17 @@ def simulate_session(
     measurement_noise_m: float = 0.002,
     shake_s: float = 0.0,
     spread_s: float = 0.0,
+    turns: bool = True,
 ) -> tuple[CalibrationSession, SimResult]:
     """A simulated calibration session (poses of :func:`default_schedule`) and the
     simulator's whole result (``.true_profile`` is the truth). ``wobble``: pose name ->
     sway amplitude (rad) during a pose meant to be still; ``skip``: pose names left out;
     ``shake_s``: seconds of a rigid-hand shake first (the lever arms), 0 for none;
-    ``spread_s``: seconds of a spread after the flex (`calibration.spread`), 0 for none."""
+    ``spread_s``: seconds of a spread after the flex (`calibration.spread`), 0 for none;
+    ``turns``: also the turns between consecutive still poses (flat, vertical, the faces;
+    not those into or out of a shake, flex or spread, nor zero turns), ``turn_1``,
+    ``turn_2``, ... after every pose segment (for :mod:`calibration.turns`): each from its
+    pose's last :data:`TURN_END_S` s through the next pose's first :data:`TURN_END_S` s."""
     steps = (list(schedule) if schedule is not None
              else default_schedule(side, faces, shake_s=shake_s, spread_s=spread_s))  # fmt: skip
     sched = _Schedule(steps, move_s)
@@ -241,5 +269,7 @@ def simulate_session(
         a, b = sched.window(k)
         sel = (res.t >= a + 0.1) & (res.t < b - 0.1)
         segs.append(PoseSegment(st.name, res.t[sel], res.accel[sel], res.gyro[sel]))
+    if turns:
+        segs += _turn_segments(steps, sched, res, skip)
     meas = measurements_of(res.true_profile, measurement_noise_m, seed)
     return CalibrationSession(segs, side, meas), res

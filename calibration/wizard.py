@@ -23,6 +23,15 @@ walks the pose script (:data:`calibration.poses.SCRIPT`); per pose the states ar
   ``redo`` (back to ``waiting_movement``: the person must re-do the pose; ``flex`` goes back
   to ``waiting_still``). At most ``max_attempts`` takes per pose.
 
+Between accepted takes the wizard keeps the frames (at most :data:`MAX_TURN_S` s): when a
+pose's take is accepted (the flex take too), the frames from the previous accepted still
+take's last :data:`TURN_LEAD_S` s up to the new take's start are the ``turn_<k>`` segment
+(k = the pose's place in the script, 1..5: the whole hand turning from one still pose to the
+next, still at both ends, since collecting waits for ``timings.still_s`` of stillness); the
+gyro matrices come from them (:mod:`calibration.turns`). A redone pose gives one turn,
+from the last accepted still take; a turn whose frames were more than :data:`MAX_TURN_S` s
+or had a module missing is not kept.
+
 After the last pose the accepted takes go through :func:`calibration.estimate_profile` (the
 five still takes also as the accelerometers' bias-only fit, ``accel_bias_only``); a
 failed check sends the wizard back to the pose that can fix it (while attempts remain).
@@ -73,6 +82,11 @@ TIME_LIMIT_S = 120.0
 MAX_ATTEMPTS = 4
 #: The longest shake kept before a ``shake_before`` pose (s of stream time).
 MAX_SHAKE_S = 10.0
+#: Seconds of the previous accepted still take that begin a ``turn_<k>`` segment.
+TURN_LEAD_S = 0.5
+#: The longest turn kept (s of stream time from the previous accepted take's end); longer
+#: ones (a pose redone several times, a long wait) are dropped.
+MAX_TURN_S = 40.0
 _PROGRESS_EVERY_S = 0.1
 _CHECK_EVERY = 5  # frames between stillness checks
 
@@ -114,7 +128,7 @@ class Take:
 class WizardResult:
     """How the wizard ended: ``status`` "ok", "failed" or "timeout"; ``profile`` (only with
     "ok"), ``report`` (of the last estimate, if any), ``takes``, ``reason``, ``session`` (the
-    accepted takes as a CalibrationSession)."""
+    accepted takes as a CalibrationSession, with the ``turn_<k>`` segments between them)."""
 
     status: str
     profile: CalibrationProfile | None
@@ -171,6 +185,10 @@ class Wizard:
         self._pending: list[Event] = []
         self._shake_frames: deque = deque()  # (t, accel, gyro) of the shake
         self._shake: PoseSegment | None = None
+        # frames since the last accepted still take's last TURN_LEAD_S s (None: no such take,
+        # e.g. before flat or after flex); _turn_cut: frames were dropped (too long)
+        self._turn_frames: deque | None = None
+        self._turn_cut = False
 
     # ------------------------------------------------------------------ public
     @property
@@ -224,6 +242,11 @@ class Wizard:
         horizon = max(self.timings.still_s, 0.1)
         while self._recent and self._recent[0][0] < t - horizon:
             self._recent.popleft()
+        if self._turn_frames is not None:
+            self._turn_frames.append((t, a, g))
+            while self._turn_frames[0][0] < t - MAX_TURN_S:
+                self._turn_frames.popleft()
+                self._turn_cut = True
         if self._state is State.WAITING_STILL and self.pose.shake_before:
             self._shake_frames.append((t, a, g))
             while self._shake_frames[0][0] < t - MAX_SHAKE_S:
@@ -392,12 +415,28 @@ class Wizard:
             self._redo(t, reason, back, out)
             return
         self.accepted[p.name] = seg
+        self._keep_turn(float(tt[0]), float(tt[-1]), p)
         if spread is not None:
             self.accepted["spread"] = spread
         if p.shake_before and self._shake is not None:
             self.accepted["shake"] = self._shake
         self._enter(State.DONE, t, out)
         self._next(t, out)
+
+    def _keep_turn(self, t0: float, t1: float, p) -> None:
+        """After an accepted take (``t0``..``t1`` s): the turn into it, if there is one, as
+        ``turn_<k>``; then start the next turn's frames from this take's end (only a still
+        pose: the flex take ends with the fingers moving)."""
+        frames, k = self._turn_frames, self._k
+        if frames is not None and not self._turn_cut and k >= 1:
+            seg = _segment(f"turn_{k}", [f for f in frames if f[0] < t0])
+            if seg is not None:
+                self.accepted[seg.name] = seg
+        self._turn_cut = False
+        if p.fingers_move or p.spread_after:
+            self._turn_frames = None
+        else:
+            self._turn_frames = deque(f for f in self._take if f[0] >= t1 - TURN_LEAD_S)
 
     def _abort_take(self, t: float, reason: str, why: str, out: list[Event]) -> None:
         p = self.pose
@@ -445,7 +484,11 @@ class Wizard:
         named = [self.accepted[n] for n in ("flat", "vertical", "flex", "shake", "spread")
                  if n in self.accepted]  # fmt: skip
         faces = [replace(self.accepted[n], name=f"face_{k + 1}") for k, n in enumerate(FACE_POSES)]
-        session = CalibrationSession(named + faces, self.side, self.measurements, self.subject)
+        turns = [self.accepted[n] for n in (f"turn_{k}" for k in range(1, len(SCRIPT)))
+                 if n in self.accepted]  # fmt: skip
+        session = CalibrationSession(
+            named + faces + turns, self.side, self.measurements, self.subject
+        )
         try:
             profile, report = estimate_profile(session, accel_bias_only=True)
         except CalibrationError as e:
