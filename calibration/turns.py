@@ -26,13 +26,14 @@ Per module and turn (sample times t_0..t_N, s):
   dA m(t) dt`` (``m = gyro_meas - bias``) in t_0's frame, so ``dr = -[u1]x mean_W1(phi) +
   [u0]x mean_W0(phi)``.
 
-Gauss-Newton on the 9 terms of ``A`` with a Gaussian prior (sd :attr:`TurnParams.prior_sd`)
-toward the identity, all modules at once. Then each used turn's *deletion* residual (the
-residual predicted by the fit without that turn, against its predicted covariance) is
-tested: the worst turn with chi^2 (2 dof) above :attr:`TurnParams.chi2_max` (the module
-moved on the hand, the hand was not still at an end) is left out and named, and the fit is
-redone. A turn that turned less than :attr:`TurnParams.min_turn_deg`, or is too short for
-its two windows, is left out too. With fewer than :attr:`TurnParams.min_turns` usable turns
+Gauss-Newton on the 9 terms of ``A`` with a Gaussian prior (sd :attr:`TurnParams.prior_sd`,
+:attr:`TurnParams.prior_scale_sd` on the diagonal) toward the identity, all modules at once.
+Then each used turn's *deletion* residual (the residual predicted by the fit without that
+turn, against its predicted covariance) is tested: the worst turn with chi^2 (2 dof) above
+:attr:`TurnParams.chi2_max` (the module moved on the hand, the hand was not still at an end)
+is left out and named, and the fit is redone. A turn that turned less than
+:attr:`TurnParams.min_turn_deg`, or is not still for :attr:`TurnParams.min_still_s` at an
+end, is left out too. With fewer than :attr:`TurnParams.min_turns` usable turns
 the fit is not run (passed, the reason says so, ``M`` = identity, ``profile_matrix`` None).
 
 Which terms are observed: a turn about a sensor axis ``n`` constrains the column ``A n``
@@ -64,7 +65,11 @@ class TurnParams:
     direction is averaged (the leading and trailing runs of samples turning slower than
     ``still_dps`` deg/s, smoothed over 5 samples; each must last ``min_still_s`` s);
     ``direction_sd_deg``: sd (deg, per tangent component) of one still gravity
-    direction; ``prior_sd``: sd (fraction) of each term of ``A`` about the identity;
+    direction; ``prior_sd``: sd (fraction) of each term of ``A`` about the identity
+    (``prior_scale_sd``: of the diagonal terms, None: ``prior_sd``; defaults: about a
+    BMI270-class datasheet's sensitivity tolerance, 0.4 %, and cross-axis, up to 2 % max,
+    with a margin; on the autopilot's sessions the 0.5 % scale prior halved the tracker's
+    loss against the true matrices where 1 % took a third);
     ``min_turns``: fewest usable turns to run the fit; ``min_turn_deg``: a turn that turned
     less (deg) is left out; ``chi2_max``: deletion chi^2 (2 dof) above which a turn is left
     out; ``max_term``: largest plausible ``|M - I|`` term (fraction; beyond it the
@@ -75,6 +80,7 @@ class TurnParams:
     min_still_s: float = 0.1
     direction_sd_deg: float = 0.25
     prior_sd: float = 0.01
+    prior_scale_sd: float | None = 0.005
     min_turns: int = 3
     min_turn_deg: float = 20.0
     chi2_max: float = 16.0
@@ -222,18 +228,25 @@ def _residuals(tr: _Turns, a_mat: np.ndarray, jacobian: bool = True):
     return r, jac, angle
 
 
+def _prior_sd(p: TurnParams) -> np.ndarray:
+    """(9,) prior sd of the terms of A (row-major)."""
+    sd = np.full((3, 3), p.prior_sd)
+    sd[np.diag_indices(3)] = p.prior_sd if p.prior_scale_sd is None else p.prior_scale_sd
+    return sd.reshape(9)
+
+
 def _fit(tr: _Turns, use: np.ndarray, p: TurnParams):
     """Gauss-Newton over the used turns (use (K, 6)): (A (6, 3, 3), r, J, H (6, 9, 9))."""
     a0 = np.tile(np.eye(3).reshape(9), (N_MODULES, 1))
     a = a0.copy()
     var_r = 2.0 * (p.direction_sd_deg * DEG) ** 2
     wu = use.astype(float)[..., None, None]
-    prior = np.eye(9) / p.prior_sd**2
+    prior = np.diag(1.0 / _prior_sd(p) ** 2)
     for _ in range(p.iterations):
         r, jac, _ = _residuals(tr, a.reshape(-1, 3, 3))
         jw = jac * wu
         h = np.einsum("kmia,kmib->mab", jw, jac) / var_r + prior
-        g = np.einsum("kmia,kmi->ma", jw, r) / var_r + (a - a0) / p.prior_sd**2
+        g = np.einsum("kmia,kmi->ma", jw, r) / var_r + (a - a0) @ prior
         step = -np.linalg.solve(h, g[..., None])[..., 0]
         a = a + step
         if float(np.abs(step).max()) < 1e-9:
@@ -371,7 +384,7 @@ def _estimate(i, a, r, r_id, h, use, names, left, p: TurnParams) -> GyroMatrixEs
         "rms_before_deg": float(np.sqrt(np.mean(before**2))),
         "rms_after_deg": float(np.sqrt(np.mean(after**2))),
         "worst_sd_pct": float(se.max() * 100.0),
-        "observed_terms": float(np.sum(sd_a < 0.5 * p.prior_sd)),
+        "observed_terms": float(np.sum(sd_a < 0.5 * _prior_sd(p))),
         "max_term_pct": float(np.abs(mat - np.eye(3)).max() * 100.0),
     }
     notes = [f"left out {n}: {why}" for n, why in left.items()]
@@ -394,5 +407,5 @@ def _not_run(i: int, names, left, p: TurnParams) -> GyroMatrixEstimate:
            f"at the identity"] + [f"left out {n}: {w}" for n, w in left.items()]  # fmt: skip
     figs = {"turns": float(len(names))}
     q = Quality(f"gyro_matrix.{MODULE_NAMES[i]}", True, figs, "; ".join(why))
-    se = np.full((3, 3), p.prior_sd)
+    se = _prior_sd(p).reshape(3, 3)
     return GyroMatrixEstimate(i, np.eye(3), se, q, tuple(names), dict(left), {}, False)
