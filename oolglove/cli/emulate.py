@@ -57,7 +57,16 @@ def add_parser(sub) -> None:
         "--autopilot-faults",
         metavar="KIND:POSE,...",
         help="with --autopilot: get a pose wrong once, then redo it: wobble:flat, "
-        "wobble:vertical, skip:vertical, skip:flex",
+        "wobble:vertical, skip:vertical, skip:flex; with --autopilot-procedure sensors: "
+        "wobble:face_K, repeat:face_K",
+    )
+    a.add_argument(
+        "--autopilot-procedure",
+        choices=("person", "sensors"),
+        default="person",
+        help="with --autopilot: what the simulated person performs: the wizard's poses "
+        "(`oolglove calibrate`, default) or the glove's sensor calibration, the hand held "
+        "rigid through twelve still faces (`oolglove calibrate-sensors`)",
     )
     a.add_argument(
         "--autopilot-truth",
@@ -71,13 +80,17 @@ def _autopilot(args: argparse.Namespace, core) -> None:
     """Put the autopilot in the core (ValueError for bad options) and say what it is."""
     from oolglove.emulator.autopilot import Autopilot, parse_faults
 
+    procedure = getattr(args, "autopilot_procedure", "person")
     if not args.autopilot:
-        if args.fast or args.autopilot_faults or args.autopilot_truth:
-            raise ValueError("--fast, --autopilot-faults and --autopilot-truth need --autopilot")
+        if args.fast or args.autopilot_faults or args.autopilot_truth or procedure != "person":
+            raise ValueError(
+                "--fast, --autopilot-faults, --autopilot-procedure and --autopilot-truth need "
+                "--autopilot"
+            )
         return
-    faults = parse_faults(args.autopilot_faults)
+    faults = parse_faults(args.autopilot_faults, procedure)
     pilot = Autopilot(args.seed, args.side, args.rate, timing="fast" if args.fast else "normal",
-                      faults=faults)  # fmt: skip
+                      faults=faults, procedure=procedure)  # fmt: skip
     if args.autopilot_truth:
         try:
             with open(args.autopilot_truth, "x", encoding="utf-8") as f:
@@ -88,8 +101,9 @@ def _autopilot(args: argparse.Namespace, core) -> None:
     length, breadth = pilot.measurements_mm()
     sys.stdout.write(
         f"autopilot: a random {args.side} hand (seed {args.seed}), hand length {length:.0f} mm, "
-        f"hand breadth {breadth:.0f} mm; it performs the wizard's poses once streaming starts "
-        f"({pilot.duration_s:.0f} s)"
+        f"hand breadth {breadth:.0f} mm; it performs "
+        + ("the sensor calibration's faces" if procedure == "sensors" else "the wizard's poses")
+        + f" once streaming starts ({pilot.duration_s:.0f} s)"
         + (f", faults {args.autopilot_faults}" if faults else "")
         + "\n"
     )

@@ -28,6 +28,15 @@ each, m/s^2 and rad/s in each sensor frame) for `oolglove.emulator.core.DeviceCo
   :data:`SHAKE_S` s with the fingers straight and together (the lever-arm take of
   :mod:`calibration.leverarm`; the wizard's ``flat`` instruction).
 
+The **sensor calibration** procedure (``Autopilot(..., procedure="sensors")``,
+:func:`sensor_script`; ``oolglove emulate --autopilot --autopilot-procedure sensors``): the
+person holds the hand rigid, fingers straight and together, and turns it through the
+:data:`SENSOR_FACE_UPS` faces of ``oolglove calibrate-sensors`` (`calibration.sensorcal`),
+one smooth move between consecutive faces, each held long enough for that procedure's
+timings (:data:`SENSOR_TIMINGS`). Its faults (``faults``): ``wobble:face_K`` sways during
+the first take of face K, then holds it again; ``repeat:face_K`` (K >= 2) first holds face
+K-1 again (lifting the hand a little and putting it back), then turns to face K.
+
 Frames: q_WH(t) = Rz(heading) * q_rel(t), with q_rel the script's hand orientation relative
 to the flat pose; the wrist stays put.
 """
@@ -66,6 +75,21 @@ SPREAD_LEAD_S = 0.5
 SPREAD_AMP = np.array([0.6, 0.0, 0.0, 0.3, 0.0, 0.12, 0.0, 0.2, 0.0, 0.35])
 SPREAD_HZ = {"normal": 0.8, "fast": 1.2}
 FAULT_KINDS = ("wobble", "skip", "noshake")
+#: The procedures the autopilot performs: the person's wizard, the glove's sensor calibration.
+PROCEDURES = ("person", "sensors")
+#: The sensor calibration's still window and collection per face (s), normal and fast
+#: (calibration.sensorcal holds the same numbers; tests check they agree).
+SENSOR_TIMINGS = {"normal": (0.5, 1.5), "fast": (0.3, 1.25)}
+SENSOR_FAULT_KINDS = ("wobble", "repeat")
+#: The hand axis (in H) pointing up in each face of the sensor calibration, in its order:
+#: each axis up and down, then six diagonals (calibration.simsession.FACE_UPS).
+SENSOR_FACE_UPS = np.array(
+    [[0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [1, 1, 0],
+     [1, -1, 0], [1, 0, 1], [-1, 0, 1], [0, 1, 1], [0, 1, -1]],
+    float,
+)  # fmt: skip
+SENSOR_FACE_UPS /= np.linalg.norm(SENSOR_FACE_UPS, axis=1, keepdims=True)
+SENSOR_FACES = tuple(f"face_{k + 1}" for k in range(len(SENSOR_FACE_UPS)))
 #: Seconds of the rigid-hand shake before the flat pose (normal, fast): the lever arms.
 SHAKE_S = {"normal": 3.0, "fast": 1.5}
 #: The shake: per hand axis (x: pronation, y: wrist flexion, z: deviation) amplitude (rad)
@@ -79,14 +103,28 @@ RESTART_GAP_S = 0.5
 BREADTH_OVER_SPAN = 0.086 / 0.060
 
 
-def parse_faults(text: str | None) -> tuple[tuple[str, str], ...]:
-    """``"wobble:flat,skip:vertical"`` -> ((kind, pose), ...); ValueError naming the bad one."""
+def parse_faults(text: str | None, procedure: str = "person") -> tuple[tuple[str, str], ...]:
+    """``"wobble:flat,skip:vertical"`` -> ((kind, pose), ...) (``procedure`` "sensors":
+    ``"wobble:face_3,repeat:face_5"``); ValueError naming the bad one."""
+    if procedure not in PROCEDURES:
+        raise ValueError(f"autopilot procedure: expected one of {', '.join(PROCEDURES)}, "
+                         f"got {procedure!r}")  # fmt: skip
     out = []
     for item in (text or "").split(","):
         item = item.strip()
         if not item:
             continue
         kind, _, pose = item.partition(":")
+        if procedure == "sensors":
+            if kind not in SENSOR_FAULT_KINDS or pose not in SENSOR_FACES:
+                raise ValueError(
+                    f"autopilot fault {item!r}: expected KIND:FACE with KIND one of "
+                    f"{', '.join(SENSOR_FAULT_KINDS)} and FACE face_1..face_{len(SENSOR_FACES)}"
+                )
+            if kind == "repeat" and pose == "face_1":
+                raise ValueError("autopilot fault 'repeat:face_1': no face before the first")
+            out.append((kind, pose))
+            continue
         if kind not in FAULT_KINDS or pose not in POSES:
             raise ValueError(
                 f"autopilot fault {item!r}: expected KIND:POSE with KIND one of "
@@ -192,6 +230,45 @@ def script(side: str = "right", timing: str = "normal", faults=(), seed: int = 0
             steps.append(Step(pose, target, move(), hold(pose), take=pose))
         steps[-1] = replace(steps[-1], hold_s=steps[-1].hold_s + react())
     steps.append(Step("done", flat, 0.0, 1e9))
+    return steps
+
+
+def sensor_script(
+    side: str = "right", timing: str = "normal", faults=(), seed: int = 0
+) -> list[Step]:
+    """The sensor calibration's script (see the module docstring): from a rest pose, the
+    rigid hand turned to each of :data:`SENSOR_FACE_UPS` (q_rel takes that hand axis to
+    world up) by one smooth move and held for the procedure's still window and collection
+    plus a margin and a reaction time (s). ``side`` does not change the faces (they are
+    hand axes in H); the instructions name them per side."""
+    still_s, collect = SENSOR_TIMINGS[timing]
+    rng = np.random.default_rng([int(seed), 81])
+    fast = timing == "fast"
+
+    def react() -> float:
+        return float(rng.uniform(0.1, 0.2) if fast else rng.uniform(0.4, 0.9))
+
+    def move() -> float:  # a half turn in 0.6 s peaks near 700 deg/s (the gyro's 2000)
+        return float(rng.uniform(0.6, 0.75) if fast else rng.uniform(1.0, 1.5))
+
+    hold = still_s + collect + (0.25 if fast else 1.0)
+    z = np.array([0.0, 0.0, 1.0])
+    targets = [rotations.from_two_vectors(u, z) for u in SENSOR_FACE_UPS]
+    wrong = {pose: kind for kind, pose in faults}
+    rest = rotations.multiply(_rot([0, 1, 0], -30.0), _rot([1, 0, 0], 10.0))
+    lifted = _rot([0, 1, 0], -25.0)
+    steps = [Step("rest", rest, 0.0, float(rng.uniform(0.3, 0.5) if fast else rng.uniform(1, 2)))]
+    for k, (name, target) in enumerate(zip(SENSOR_FACES, targets, strict=True)):
+        kind = wrong.get(name)
+        if kind == "repeat":  # the previous face again (lifted and put back), then this one
+            before = targets[k - 1]
+            steps.append(Step("repeat-lift", rotations.multiply(before, lifted), move(), 0.05))
+            steps.append(Step(name, before, move(), hold + react(), take=name))
+        elif kind == "wobble":  # sways during the take, then lifts and holds it again
+            steps.append(Step(name, target, move(), hold, sway=(still_s + 0.4, 0.05), take=name))
+            steps.append(Step("redo-lift", rotations.multiply(target, lifted), move(), 0.05))
+        steps.append(Step(name, target, move(), hold + react(), take=name))
+    steps.append(Step("done", targets[-1], 0.0, 1e9))
     return steps
 
 
@@ -364,7 +441,9 @@ class Autopilot:
     call after a pause of more than :data:`RESTART_GAP_S` (the device's warm-up samples at
     power-up come before the stream starts), i.e. when the device starts streaming.
     ``true_profile`` (drawn from ``seed`` unless given: a benchmark may put a recorded hand's
-    geometry in it); ``steps`` (the script); ``measurements_mm()``."""
+    geometry in it); ``procedure`` "person" (the wizard's poses, :func:`script`) or
+    "sensors" (the sensor calibration's faces, :func:`sensor_script`); ``steps`` (the
+    script); ``measurements_mm()``."""
 
     def __init__(
         self,
@@ -375,9 +454,14 @@ class Autopilot:
         timing: str = "normal",
         faults=(),
         true_profile: CalibrationProfile | None = None,
+        procedure: str = "person",
     ) -> None:
         from oolglove.sim.simulator import Simulator
 
+        if procedure not in PROCEDURES:
+            raise ValueError(
+                f"autopilot procedure: expected one of {', '.join(PROCEDURES)}, got {procedure!r}"
+            )
         if timing not in WIZARD_TIMINGS:
             raise ValueError(f"autopilot timing: expected normal or fast, got {timing!r}")
         if side not in ("right", "left"):
@@ -391,7 +475,11 @@ class Autopilot:
         ):
             raise ValueError("true_profile: a profile of this side with full sensitivity matrices")
         self.true_profile = true_profile
-        self.steps = script(side, timing, self.faults, seed)
+        self.procedure = procedure
+        if procedure == "sensors":
+            self.steps = sensor_script(side, timing, self.faults, seed)
+        else:
+            self.steps = script(side, timing, self.faults, seed)
         self.timeline = _Timeline(self.steps)
         bare = replace(
             self.true_profile,
