@@ -31,16 +31,40 @@ Gauss-Newton on the 9 terms of ``A`` with a Gaussian prior (sd :attr:`TurnParams
 Then each used turn's *deletion* residual (the residual predicted by the fit without that
 turn, against its predicted covariance) is tested: the worst turn with chi^2 (2 dof) above
 :attr:`TurnParams.chi2_max` (the module moved on the hand, the hand was not still at an end)
-is left out and named, and the fit is redone. A turn that turned less than
+is left out and named, and the fit is redone (on clean autopilot sessions the deletion chi^2
+averages 1.6, at most 12.8 over 240 turns; a module slipping 5 deg on the hand within one of
+the wizard's turns is left out in 37 of 40 cases, 3 deg in 25 of 40, 2 deg in 7 of 40: a
+smaller slip, or one about gravity, stays in the fit). A turn that turned less than
 :attr:`TurnParams.min_turn_deg`, or is not still for :attr:`TurnParams.min_still_s` at an
 end, is left out too. With fewer than :attr:`TurnParams.min_turns` usable turns
 the fit is not run (passed, the reason says so, ``M`` = identity, ``profile_matrix`` None).
 
-Which terms are observed: a turn about a sensor axis ``n`` constrains the column ``A n``
-(its scale and its cross-axis tilt across gravity); the wizard's five turns (three about the
-hand's x, one about z, one about y) observe about 7 of the 9 terms, the rest stay at the
-prior (``std_error`` shows which; the quality's ``observed_terms`` counts those whose
-posterior sd is under half the prior's).
+Which terms are observed: a turn about a sensor axis ``n`` constrains the column ``M n``
+(its scale and its cross-axis tilt across gravity, not the tilt toward it). The wizard's
+five turns (three about the hand's x, one about z, one about y) pin the x column best
+(posterior sd ~0.25 %), the y and z columns' terms seen by one turn each at ~0.4 %, and
+leave one term of each of those near the prior (``std_error`` shows which; the quality's
+``observed_terms`` counts the terms whose posterior sd is under half the prior's: 4 on the
+autopilot's wizard sessions, 8 with the twelve faces of :mod:`calibration.simsession`).
+
+Frame: the directions come from the corrected accelerometer, so ``M`` is found in *its*
+frame; an accelerometer whose cross-axis matrix is not symmetric (the six-face fit finds only
+the symmetric part) is rotated by its antisymmetric part (~0.3 % for a BMI270) from S, and
+``M`` with it: the frame the rest of the profile (the mounts, from the same accelerometer)
+lives in.
+
+Quality (``gyro_matrix.<module>``): figures ``turns`` (used), ``rms_before_deg`` /
+``rms_after_deg`` (the residual angle at ``M = I`` / at the fit, over the used turns),
+``worst_sd_pct`` (the largest posterior sd of a term of ``M``, %), ``observed_terms``,
+``max_term_pct`` (the largest ``|M - I|`` term, %); the reason names every turn left out and
+why. It fails only when a term of ``M - I`` exceeds :attr:`TurnParams.max_term` (no MEMS
+gyroscope is that far off: bad data); then ``profile_matrix`` is None.
+
+Measured (8 autopilot sessions of the normal wizard, BMI270 errors: scale sd 0.4 %, cross-axis
+0.7 %): the rms of ``M - M_true`` over the 9 terms 0.62 % -> 0.46 % (diagonal 0.43 % ->
+0.34 %); the tracker's keypoint error ratio (estimated / true profile, grasp and typing) 3.59
+-> 3.47 with these matrices (3.35 with the true ones), 2.12 -> 1.98 (1.84) on the true
+geometry. About 0.2 s for 6 modules x 5 turns.
 """
 
 from __future__ import annotations
