@@ -246,10 +246,10 @@ def sensor_script(
     fast = timing == "fast"
 
     def react() -> float:
-        return float(rng.uniform(0.1, 0.2) if fast else rng.uniform(0.4, 0.9))
+        return float(rng.uniform(0.05, 0.15) if fast else rng.uniform(0.4, 0.9))
 
-    def move() -> float:  # a half turn in 0.6 s peaks near 700 deg/s (the gyro's 2000)
-        return float(rng.uniform(0.6, 0.75) if fast else rng.uniform(1.0, 1.5))
+    def move() -> float:  # a half turn in 0.5 s peaks near 1000 deg/s (the gyro's 2000)
+        return float(rng.uniform(0.5, 0.65) if fast else rng.uniform(1.0, 1.5))
 
     hold = still_s + collect + (0.25 if fast else 1.0)
     z = np.array([0.0, 0.0, 1.0])
