@@ -227,3 +227,29 @@ def test_the_autopilot_and_the_wizard_agree_on_the_faces_and_timings():
     for bad in ("repeat:face_1", "skip:face_2", "wobble:flat", "repeat:face_13"):
         with pytest.raises(ValueError, match="autopilot fault"):
             parse_faults(bad, "sensors")
+
+
+def test_a_persons_calibration_of_the_same_glove_uses_the_file(clean):
+    """The person's wizard session on the same glove (the autopilot's seed draws the same
+    sensors), estimated with the sensor calibration: its matrices kept, the biases refitted."""
+    from calibration import HandMeasurements, estimate_profile
+    from calibration.poses import FAST as PERSON_FAST
+    from calibration.wizard import Wizard
+
+    swz, _, spilot = clean
+    pilot = Autopilot(3, timing="fast")
+    assert pilot.true_profile.imus == spilot.true_profile.imus  # one glove
+    length, breadth = pilot.measurements_mm()
+    wz = Wizard("right", HandMeasurements(length / 1e3, breadth / 1e3), PERSON_FAST)
+    for k in range(int(60 * RATE)):
+        a, g = pilot.sample(k / RATE)
+        wz.feed(k / RATE, a, g)
+        if wz.finished:
+            break
+    sensors = swz.result.profile
+    profile, report = estimate_profile(wz.result.session, accel_bias_only=True, sensors=sensors)
+    assert profile is not None, report.text()
+    for est, known, true in zip(profile.imus, sensors.imus, pilot.true_profile.imus, strict=True):
+        np.testing.assert_allclose(est.accel_matrix, known.accel_matrix)
+        np.testing.assert_allclose(est.gyro_matrix, known.gyro_matrix)
+        np.testing.assert_allclose(est.accel_bias, true.accel_bias, atol=0.01)
