@@ -253,3 +253,20 @@ def test_a_persons_calibration_of_the_same_glove_uses_the_file(clean):
         np.testing.assert_allclose(est.accel_matrix, known.accel_matrix)
         np.testing.assert_allclose(est.gyro_matrix, known.gyro_matrix)
         np.testing.assert_allclose(est.accel_bias, true.accel_bias, atol=0.01)
+
+
+def test_a_module_that_stops_answering_or_wrong_units_fail_the_take():
+    def drop_ring(t, a, g, wz):
+        if wz.index == 1 and wz.state is State.COLLECTING:
+            a, g = a.copy(), g.copy()
+            a[4] = g[4] = np.nan
+        return a, g
+
+    stop = lambda ev: any(e.kind == "redo" for e in ev)  # noqa: E731
+    wz, _, _ = run_sensors(seed=0, mutate=drop_ring, stop=stop)
+    (take,) = [t for t in wz.takes if t.pose == "face_2"]
+    assert not take.accepted and "module ring stopped answering" in take.checks[0].reason
+    in_g = lambda t, a, g, wz: (a / 9.81, g)  # noqa: E731
+    wz, _, _ = run_sensors(seed=0, mutate=in_g, stop=stop)
+    (take,) = wz.takes
+    assert not take.accepted and "m/s^2" in take.checks[0].reason
