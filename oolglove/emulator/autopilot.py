@@ -251,7 +251,7 @@ def sensor_script(
     def move() -> float:  # a half turn in 0.5 s peaks near 1000 deg/s (the gyro's 2000)
         return float(rng.uniform(0.5, 0.65) if fast else rng.uniform(1.0, 1.5))
 
-    hold = still_s + collect + (0.25 if fast else 1.0)
+    hold = still_s + collect + (0.15 if fast else 1.0)
     z = np.array([0.0, 0.0, 1.0])
     targets = [rotations.from_two_vectors(u, z) for u in SENSOR_FACE_UPS]
     wrong = {pose: kind for kind, pose in faults}
