@@ -8,6 +8,10 @@ Steps (each with its quality in the report, docs/calibration.md):
    ``face`` poses when there are any (:mod:`calibration.accel`); without faces the
    accelerometers are left uncorrected (noted in the report: the tilt then carries the
    accel offset, about 1 degree for a 20 mg offset);
+   with ``sensors=`` (a sensor calibration of the glove, :mod:`calibration.sensorcal`) its
+   matrices are kept and only the biases fitted;
+2b. gyroscope sensitivity matrices from the ``turn`` segments between the still poses
+   (:mod:`calibration.turns`), unless ``sensors=`` gives them;
 3. mount rotations from ``flat``, ``vertical`` and ``flex`` (:mod:`calibration.mounts`),
    on the bias-corrected gyro and the corrected accel;
 4. hand geometry from the session's measurements (:mod:`calibration.geometry`), or the
@@ -44,6 +48,7 @@ from calibration.mounts import DEFAULT_MOUNT, MountParams, estimate_mounts
 from calibration.session import CalibrationError, CalibrationSession, Quality
 from calibration.spread import estimate_spread_arms
 from calibration.still import DEFAULT_STILL, StillParams, estimate_gyro_bias
+from calibration.turns import DEFAULT_TURNS, TurnParams, estimate_gyro_matrices
 from oolglove.hand.names import DEFAULT_SEGMENTS, MODULE_NAMES
 from oolglove.profile import CalibrationProfile, HandGeometry, ImuMount, ProfileError
 
@@ -116,6 +121,7 @@ def estimate_profile(
     flexarm: bool = True,
     flexarm_params: FlexArmParams = DEFAULT_FLEXARM,
     sensors: CalibrationProfile | None = None,
+    turn_params: TurnParams = DEFAULT_TURNS,
 ) -> tuple[CalibrationProfile | None, CalibrationReport]:
     """Estimate a profile from a session (see the module docstring). ``segments``: the mount
     segment of each module (module 0 must be on ``hand``; the others on a bone of their
@@ -163,6 +169,12 @@ def estimate_profile(
         qs.append(
             Quality("accel", True, {"poses": 0.0}, "not run: no face poses; accel left uncorrected")
         )
+    gyro_matrices: list = [None] * 6
+    turns = session.poses("turn")
+    if known_gyro is None and turns:
+        for e in estimate_gyro_matrices(turns, bias, fits, turn_params):
+            qs.append(e.quality)
+            gyro_matrices[e.module] = e.profile_matrix
     mounts, pose_q = estimate_mounts(
         flat,
         session.pose("vertical"),
@@ -183,7 +195,6 @@ def estimate_profile(
         geometry = HandGeometry.average_adult(session.side)
         qs.append(Quality("geometry", True, {}, "not run: no measurements; average adult hand"))
     positions: list[tuple | None] = [None] * 6
-    gyro_matrices: list[np.ndarray | None] = [None] * 6
     shake = session.pose("shake")
     if not leverarm or shake is None:
         why = "not run: no shake take" if leverarm else "not run (leverarm=False)"
@@ -249,7 +260,7 @@ def estimate_profile(
         if known_gyro is not None:
             gyro_matrices[i] = known_gyro[i]
         if gyro_matrices[i] is not None:
-            kw["gyro_matrix"] = tuple(map(tuple, gyro_matrices[i]))
+            kw["gyro_matrix"] = tuple(map(tuple, np.asarray(gyro_matrices[i], float)))
         imus.append((i, segments[i], tuple(mounts[i].q_segment_sensor), tuple(bias[i]), kw))
     try:
         report.candidate = CalibrationProfile(

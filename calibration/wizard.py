@@ -163,11 +163,15 @@ class Wizard:
         subject: str | None = None,
         max_attempts: int = MAX_ATTEMPTS,
         time_limit_s: float = TIME_LIMIT_S,
+        sensors: CalibrationProfile | None = None,
     ) -> None:
         if side not in ("right", "left"):
             raise CalibrationError(f"side: expected 'right' or 'left', got {side!r}")
         self.side, self.measurements, self.timings = side, measurements, timings
         self.subject, self.max_attempts, self.time_limit_s = subject, max_attempts, time_limit_s
+        if sensors is not None and not isinstance(sensors, CalibrationProfile):
+            raise CalibrationError(f"sensors: expected a CalibrationProfile, got {sensors!r}")
+        self.sensors = sensors
         self.takes: list[Take] = []
         self.accepted: dict[str, PoseSegment] = {}
         self.result: WizardResult | None = None
@@ -490,7 +494,7 @@ class Wizard:
             named + faces + turns, self.side, self.measurements, self.subject
         )
         try:
-            profile, report = estimate_profile(session, accel_bias_only=True)
+            profile, report = estimate_profile(session, accel_bias_only=True, sensors=self.sensors)
         except CalibrationError as e:
             self._fail(t, "failed", f"cannot estimate the profile: {e}", out)
             return

@@ -137,6 +137,37 @@ def test_from_the_recording_reproduces_the_profile_and_jsonl_parses(pty_run, cap
     assert again == live
 
 
+def test_a_sensor_calibration_is_kept_and_a_bad_one_refused(pty_run, capsys):
+    from dataclasses import replace
+
+    (rec,) = pty_run["folder"].glob("ada-right.session-*.mcap")
+    tmp = pty_run["tmp"]
+    # the emulated glove's true matrices stand in for its sensor calibration
+    truth = CalibrationProfile.load(pty_run["truth"])
+    out = tmp / "with-sensors.json"
+    code, text = _run(["calibrate", "--non-interactive", "--from", str(rec), "--person", "ada",
+                       "--out", str(out), "--sensors", str(pty_run["truth"])], capsys)  # fmt: skip
+    assert code == 0, text
+    profile = CalibrationProfile.load(out)
+    for est, t in zip(profile.imus, truth.imus, strict=True):
+        np.testing.assert_allclose(est.accel_matrix, t.accel_matrix, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(est.gyro_matrix, t.gyro_matrix, rtol=0, atol=1e-12)
+    assert profile.quality["sensors"] == "pass"
+    plain = tmp / "no-matrices.json"
+    CalibrationProfile.default("right").save(plain)
+    left = tmp / "left-glove.json"
+    replace(CalibrationProfile.default("left"), imus=truth.imus).save(left)
+    broken = tmp / "broken.json"
+    broken.write_text('{"format": "oolglove.profile", "version": 1, "side": "up"}')
+    for path, message in ((plain, "no sensitivity matrices"), (left, "a left glove's"),
+                          (broken, f"--sensors {broken}: ")):  # fmt: skip
+        code, text = _run(["calibrate", "--non-interactive", "--from", str(rec), "--person",
+                           "ada", "--out", str(tmp / "x.json"), "--sensors", str(path)],
+                          capsys)  # fmt: skip
+        assert code == 2 and message in text and "Traceback" not in text, text
+        assert not (tmp / "x.json").exists()
+
+
 def test_ctrl_c_leaves_no_partial_profile(tmp_path):
     folder = tmp_path / "profiles"
     with emulator(tmp_path, 12) as (link, (length, breadth), _):
@@ -188,6 +219,7 @@ def _run(argv, capsys):
           "--palm-length", "40"], "--palm-length 40 mm is outside 60..140 mm"),
         (["calibrate", "sim://right", "--hand-length", "190", "--hand-breadth", "85",
           "--palm-length", "130"], "palm / length"),
+        (["calibrate", "sim://right", "--sensors", "nope.json"], "--sensors nope.json: no such"),
     ],
 )  # fmt: skip
 def test_usage_errors_exit_2_with_the_reason(argv, message, capsys, tmp_path, monkeypatch):

@@ -29,6 +29,7 @@ examples:
   oolglove calibrate serial:///dev/ttyACM0 --person alice --hand-length 189 --hand-breadth 84
   oolglove calibrate sim://right?motion=autopilot --person test --jsonl
   oolglove calibrate --non-interactive --from PATH.session-....mcap --out /tmp/p.json
+  oolglove calibrate serial:///dev/ttyACM0 --sensors glove-7.sensors.json ...
 
 files (profile folder: --dir, else $OOLGLOVE_PROFILE_DIR, else ~/.config/oolglove/profiles):
   <person>-<side>.json                        the profile (previous one kept as .json.bak)
@@ -130,6 +131,12 @@ def add_parser(sub) -> None:
         action="store_true",
         help="short pose timings, only for tests against the emulator's --autopilot "
         "--fast (too short for a person)",
+    )
+    p.add_argument(
+        "--sensors",
+        metavar="PATH",
+        help="the glove's sensor calibration (`oolglove calibrate-sensors` writes it): its "
+        "sensitivity matrices are kept, the biases measured again",
     )
     p.add_argument("--no-png", action="store_true", help="skip the PNG report")
     p.set_defaults(func=run)
@@ -375,12 +382,39 @@ def _run(args, face) -> int:
         raise _Usage(str(e)) from None
     if store.dir.exists() and not store.dir.is_dir():
         raise _Usage(f"--dir {store.dir}: not a folder")
+    args.sensor_profile = _sensor_calibration(args.sensors)
     if args.source is not None:
         return _from_recording(args, face, person, store)
     interactive = not (args.non_interactive or args.jsonl) and sys.stdin.isatty()
     meas = _measurements(args, face, interactive)
     timing = "fast" if args.fast else "normal"
     return _live(args, face, person, store, meas, timing, TIMINGS[timing])
+
+
+def _sensor_calibration(path: str | None):
+    """The ``--sensors`` profile (None without the option); a usage error naming the problem
+    for a missing or bad file, or one without sensitivity matrices."""
+    from oolglove.profile import CalibrationProfile, ProfileError
+
+    if path is None:
+        return None
+    if not Path(path).is_file():
+        raise _Usage(f"--sensors {path}: no such file")
+    try:
+        sensors = CalibrationProfile.load(path)
+    except (ProfileError, OSError, ValueError) as e:
+        raise _Usage(f"--sensors {path}: {e}") from None
+    if all(m.accel_matrix is None and m.gyro_matrix is None for m in sensors.imus):
+        raise _Usage(f"--sensors {path}: no sensitivity matrices in it; a sensor calibration "
+                     f"is what `oolglove calibrate-sensors` writes")  # fmt: skip
+    return sensors
+
+
+def _check_sensor_side(args, side: str) -> None:
+    sensors = args.sensor_profile
+    if sensors is not None and sensors.side != side:
+        raise _Usage(f"--sensors {args.sensors}: a {sensors.side} glove's calibration, "
+                     f"this is the {side} glove")  # fmt: skip
 
 
 def _from_recording(args, face, person, store) -> int:
@@ -398,7 +432,9 @@ def _from_recording(args, face, person, store) -> int:
         side = args.side or info.side
         if side != info.side:
             raise _Usage(f"--side {side}: the recording is of the {info.side} hand")
-        wizard = Wizard(side, meas, TIMINGS[info.timing], subject=person)
+        _check_sensor_side(args, side)
+        wizard = Wizard(side, meas, TIMINGS[info.timing], subject=person,
+                        sensors=args.sensor_profile)  # fmt: skip
         for t, a, g in frames:
             face.events(wizard.feed(t, a, g))
             if wizard.finished:
@@ -438,6 +474,7 @@ def _live(args, face, person, store, meas, timing_name, timings) -> int:
                     EXIT_USAGE,
                 )
                 return EXIT_USAGE
+            _check_sensor_side(args, side)
             store.dir.mkdir(parents=True, exist_ok=True)
             stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
             rec_path = store.dir / f"{person}-{side}.session-{stamp}.mcap"
@@ -458,7 +495,7 @@ def _live(args, face, person, store, meas, timing_name, timings) -> int:
                 )
             else:
                 face.info(f"glove {args.url}: {side}; recording the session to {rec_path}")
-            wizard = Wizard(side, meas, timings, subject=person)
+            wizard = Wizard(side, meas, timings, subject=person, sensors=args.sensor_profile)
             last = time.monotonic()
             while not wizard.finished:
                 r = glove.recv(timeout_s=0.5)
