@@ -410,9 +410,9 @@ class SensorWizard:
             self._redo(t, "; ".join(q.reason for q in qs if not q.passed), back, out)
             return
         self._keep_turn(float(tt[0]), float(tt[-1]))
+        self._enter(State.DONE, t, out)
         self.faces.append(seg)
         self._ups.append(up)
-        self._enter(State.DONE, t, out)
         self._next(t, out)
 
     def _gate(self, seg: PoseSegment) -> tuple[list[Quality], np.ndarray | None]:
