@@ -57,6 +57,8 @@ import numpy as np
 from calibration import HandMeasurements, estimate_profile
 from calibration.closure import CLOSURE_FINGERS, fit_closure
 from calibration.poses import TIMINGS
+from calibration.sensorcal import TIMINGS as SENSOR_TIMINGS
+from calibration.sensorcal import SensorWizard
 from calibration.wizard import Wizard
 from oolglove import CalibrationProfile, HandTracker, rotations
 from oolglove.emulator.autopilot import Autopilot, draw_true_profile, finger_lengths_mm
@@ -139,6 +141,30 @@ def run_wizard(
         cpu += time.process_time() - c0
         k += 1
     return wz.result, pilot, k / RATE, cpu
+
+
+def run_sensor_calibration(seed: int, true: CalibrationProfile, timing="normal"):
+    """(sensor-calibration profile or None, stream seconds) of the glove's own procedure
+    (`calibration.sensorcal`, `oolglove calibrate-sensors`): the autopilot holds the same
+    true glove still in twelve orientations, fed to the SensorWizard sample by sample."""
+    pilot = Autopilot(seed + 7919, true.side, RATE, timing=timing, true_profile=true,
+                      procedure="sensors")  # fmt: skip
+    wz = SensorWizard(true.side, SENSOR_TIMINGS[timing])
+    k = 0
+    while not wz.finished and k < 200 * RATE:
+        a, g = pilot.sample(k / RATE)
+        wz.feed(k / RATE, a, g)
+        k += 1
+    return (wz.result.profile if wz.result else None), k / RATE
+
+
+def with_sensor_calibration(res, sensors: CalibrationProfile | None):
+    """The same session re-estimated with the glove's sensor calibration
+    (``estimate_profile(..., sensors=)``: its matrices kept, the biases fitted), or None."""
+    if sensors is None:
+        return None
+    profile, _ = estimate_profile(res.session, accel_bias_only=True, sensors=sensors)
+    return profile
 
 
 def measured_only(res) -> CalibrationProfile | None:
@@ -420,34 +446,39 @@ def _hybrid(est: CalibrationProfile, true: CalibrationProfile) -> CalibrationPro
                                     for e, t in zip(est.imus, true.imus, strict=True)))  # fmt: skip
 
 
-def _tracker_row(est, meas, lever, true, r) -> dict[str, float]:
+def _tracker_row(est, meas, lever, true, r, sc=None) -> dict[str, float]:
     kt = keypoint_rms(true, r)
     ke, km, kh = keypoint_rms(est, r), keypoint_rms(meas, r), keypoint_rms(_hybrid(est, true), r)
     kl, kn = keypoint_rms(lever, r), keypoint_rms(without_matrices(true), r)
-    return {"est": ke, "meas": km, "lever": kl, "true": kt, "tg": kh, "tnm": kn, "r_est": ke / kt,
-            "r_meas": km / kt, "r_lever": kl / kt, "r_tg": kh / kt, "r_tnm": ke / kn}  # fmt: skip
+    ks = keypoint_rms(sc, r) if sc is not None else float("nan")
+    kst = keypoint_rms(_hybrid(sc, true), r) if sc is not None else float("nan")
+    return {"est": ke, "meas": km, "lever": kl, "true": kt, "tg": kh, "tnm": kn, "sc": ks,
+            "r_est": ke / kt, "r_meas": km / kt, "r_lever": kl / kt, "r_tg": kh / kt,
+            "r_tnm": ke / kn, "r_sc": ks / kt, "r_sctg": kst / kt}  # fmt: skip
 
 
 _TRACKER_HEAD = (f"{'estimated':>9} {'measured':>9} {'no-spr':>7} {'true':>7} {'est+tg':>7} "
-                 f"{'true-mx':>7} {'ratio':>7} {'meas.r':>7} {'nospr.r':>7} {'tg.r':>7} "
-                 f"{'r.tmx':>7}")  # fmt: skip
+                 f"{'true-mx':>7} {'est+sc':>7} {'ratio':>7} {'meas.r':>7} {'nospr.r':>7} "
+                 f"{'tg.r':>7} {'r.tmx':>7} {'sc.r':>7} {'sctg.r':>7}")  # fmt: skip
 
 
 def _tracker_line(row: dict[str, float]) -> str:
     return (f"{row['est']:>9.2f} {row['meas']:>9.2f} {row['lever']:>7.2f} {row['true']:>7.2f} "
-            f"{row['tg']:>7.2f} {row['tnm']:>7.2f} {row['r_est']:>7.3f} {row['r_meas']:>7.3f} "
-            f"{row['r_lever']:>7.3f} {row['r_tg']:>7.3f} {row['r_tnm']:>7.3f}")  # fmt: skip
+            f"{row['tg']:>7.2f} {row['tnm']:>7.2f} {row['sc']:>7.2f} {row['r_est']:>7.3f} "
+            f"{row['r_meas']:>7.3f} {row['r_lever']:>7.3f} {row['r_tg']:>7.3f} "
+            f"{row['r_tnm']:>7.3f} {row['r_sc']:>7.3f} {row['r_sctg']:>7.3f}")  # fmt: skip
 
 
 def _ratio_summary(name: str, rows: list[dict[str, float]]) -> str:
     def stat(k: str) -> str:
-        v = np.array([r[k] for r in rows])
-        return f"{v.mean():.3f} (max {v.max():.3f})"
+        v = np.array([r[k] for r in rows])  # NaN: no sensor calibration for that seed
+        return f"{np.nanmean(v):.3f} (max {np.nanmax(v):.3f})" if np.isfinite(v).any() else "-"
 
     return (f"{name}: mean ratio estimated / true {stat('r_est')}; measured-only geometry "
             f"{stat('r_meas')}; without the spread {stat('r_lever')}; est+tg / true "
             f"{stat('r_tg')}; estimated / true without its sensor matrices "
-            f"{stat('r_tnm')}")  # fmt: skip
+            f"{stat('r_tnm')}; with the glove's sensor calibration {stat('r_sc')}, and that on "
+            f"the true geometry {stat('r_sctg')}")  # fmt: skip
 
 
 #: ``--geometry-sensitivity``: sd (m, per axis) of the error put on every base (the four MCPs
@@ -564,6 +595,9 @@ def main() -> None:
                     help="no palm length measured (hand length and breadth only)")  # fmt: skip
     ap.add_argument("--palm-noise", type=float, default=3.0,
                     help="palm length reading error sd, mm")  # fmt: skip
+    ap.add_argument("--no-sensor-calibration", action="store_true",
+                    help="skip the glove's sensor calibration (oolglove calibrate-sensors) and "
+                    "the est+sc columns")  # fmt: skip
     ap.add_argument("--geometry-sensitivity", action="store_true",
                     help="simulator scenarios: the ratio of the true profile with only its "
                     "bases off by 0.25-2 mm (what the 10 %% target asks of the "
@@ -580,12 +614,12 @@ def main() -> None:
           f"{'not measured' if palm is None else f'{palm:g} mm'}")  # fmt: skip
 
     keys = ("wizard_s", "cpu_s", "mount_deg", "gyro_dps", "bone_mm", "mcp_mm", "sensor_mm",
-            "m_bone_mm", "m_mcp_mm", "m_sens_mm", "bone_f_mm")  # fmt: skip
+            "m_bone_mm", "m_mcp_mm", "m_sens_mm", "bone_f_mm", "sc_s", "sc_mcp_mm")  # fmt: skip
     print(f"the wizard against the autopilot: {args.n} random true profiles (mounts up to 20 deg "
           f"off, gyro bias up to 3 deg/s, bones +-15 %, BMI270); m_*: measured-only "
           f"geometry")  # fmt: skip
     print(f"{'seed':>4} {'pass':>5} {'takes':>5} " + " ".join(f"{k:>9}" for k in keys))
-    rows, done = [], []
+    rows, done, sensor_cal = [], [], {}
     for seed in range(args.n):
         res, pilot, stream_s, cpu = run_wizard(seed, timing=args.timing, palm_noise_mm=palm)
         if res.profile is None:
@@ -599,6 +633,12 @@ def main() -> None:
         e.update(wizard_s=stream_s, cpu_s=cpu, m_bone_mm=m["bone_mm"], m_mcp_mm=m["mcp_mm"],
                  m_sens_mm=m["sensor_mm"],
                  bone_f_mm=profile_errors(fingers, true)["bone_mm"])  # fmt: skip
+        e["sc_s"] = e["sc_mcp_mm"] = float("nan")
+        if not args.no_sensor_calibration:
+            sensors, e["sc_s"] = run_sensor_calibration(seed, true, args.timing)
+            sensor_cal[seed] = with_sensor_calibration(res, sensors)
+            if sensor_cal[seed] is not None:
+                e["sc_mcp_mm"] = profile_errors(sensor_cal[seed], true)["mcp_mm"]
         rows.append([e[k] for k in keys])
         done.append((seed, res.profile, meas, no_spread(res), true))
         worst = MODULE_NAMES[int(e["mount_module"])]
@@ -617,7 +657,7 @@ def main() -> None:
         for seed, est, meas, lever, true in done:
             for preset in presets:
                 r = simulated_session(true, preset, args.duration, seed)
-                row = _tracker_row(est, meas, lever, true, r)
+                row = _tracker_row(est, meas, lever, true, r, sensor_cal.get(seed))
                 per[preset].append(row)
                 print(f"{seed:>4} {preset:>8} " + _tracker_line(row))
         for preset in presets:
@@ -651,7 +691,10 @@ def main() -> None:
             est, meas = res.profile, measured_only(res)
             e, m = profile_errors(est, true), profile_errors(meas, true)
             r = recorded_session(true, fit, seed, args.real_duration)
-            row = _tracker_row(est, meas, no_spread(res), true, r)
+            sc = None
+            if not args.no_sensor_calibration:
+                sc = with_sensor_calibration(res, run_sensor_calibration(seed + 1000, true)[0])
+            row = _tracker_row(est, meas, no_spread(res), true, r, sc)
             if args.geometry_sensitivity:
                 rng = np.random.default_rng([seed, 17])
                 row["sens"] = [keypoint_rms(with_base_error(true, sd, rng), r) / row["true"]
