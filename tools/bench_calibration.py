@@ -30,12 +30,18 @@ and sensors), and the ratio estimated / true. Columns: ``estimated`` the wizard'
 (the shake's lever arms, the flex take's accelerations and its spread), ``measured`` the
 same session's geometry from the ruler measurements alone, ``no-spr`` the same session
 without its spread (`calibration.spread`), ``est+tg`` the estimated sensors and mounts on
-the true geometry (what the geometry estimate costs), each with its ratio to ``true``. The
-first table's ``mcp_mm`` and ``sensor_mm`` are the MCP + thumb CMC and the sensor position
-rms errors (3-D), ``m_*`` the same for the measured-only geometry.
+the true geometry (what the geometry estimate costs), ``true-mx`` the true profile without
+its sensitivity matrices, ``est+sc`` the session re-estimated with the glove's sensor
+calibration (`calibration.sensorcal`: the autopilot holds the same true glove in twelve
+orientations first; ``sctg.r`` its sensors and mounts on the true geometry), each with its
+ratio to ``true``. The first table's ``mcp_mm`` and ``sensor_mm`` are the MCP + thumb CMC
+and the sensor position rms errors (3-D), ``m_*`` the same for the measured-only geometry,
+``sc_s`` the sensor calibration's stream time, ``sc_mount`` and ``sc_mcp_mm`` the mount and
+base errors of the profile estimated with it.
 
 ``--decompose``: on the simulator scenarios, the ratio with one group of the estimated
-profile's quantities set to the truth (`GROUPS`, :func:`with_truth`): what each costs.
+profile's quantities set to the truth (`GROUPS`, :func:`with_truth`): what each costs; on
+real motion the same for the profile estimated with the glove's sensor calibration.
 ``--geometry-sensitivity``: the true profile with only its bases (MCPs, thumb CMC) off by
 N(0, 0.25 .. 2 mm) per axis: what the 10 % target asks of the geometry (:func:`with_base_error`).
 ``--closure``: the closure experiment (`calibration.closure`): the estimated profile updated
@@ -614,7 +620,8 @@ def main() -> None:
           f"{'not measured' if palm is None else f'{palm:g} mm'}")  # fmt: skip
 
     keys = ("wizard_s", "cpu_s", "mount_deg", "gyro_dps", "bone_mm", "mcp_mm", "sensor_mm",
-            "m_bone_mm", "m_mcp_mm", "m_sens_mm", "bone_f_mm", "sc_s", "sc_mcp_mm")  # fmt: skip
+            "m_bone_mm", "m_mcp_mm", "m_sens_mm", "bone_f_mm", "sc_s", "sc_mount",
+            "sc_mcp_mm")  # fmt: skip
     print(f"the wizard against the autopilot: {args.n} random true profiles (mounts up to 20 deg "
           f"off, gyro bias up to 3 deg/s, bones +-15 %, BMI270); m_*: measured-only "
           f"geometry")  # fmt: skip
@@ -633,12 +640,13 @@ def main() -> None:
         e.update(wizard_s=stream_s, cpu_s=cpu, m_bone_mm=m["bone_mm"], m_mcp_mm=m["mcp_mm"],
                  m_sens_mm=m["sensor_mm"],
                  bone_f_mm=profile_errors(fingers, true)["bone_mm"])  # fmt: skip
-        e["sc_s"] = e["sc_mcp_mm"] = float("nan")
+        e["sc_s"] = e["sc_mount"] = e["sc_mcp_mm"] = float("nan")
         if not args.no_sensor_calibration:
             sensors, e["sc_s"] = run_sensor_calibration(seed, true, args.timing)
             sensor_cal[seed] = with_sensor_calibration(res, sensors)
             if sensor_cal[seed] is not None:
-                e["sc_mcp_mm"] = profile_errors(sensor_cal[seed], true)["mcp_mm"]
+                sc_err = profile_errors(sensor_cal[seed], true)
+                e["sc_mount"], e["sc_mcp_mm"] = sc_err["mount_deg"], sc_err["mcp_mm"]
         rows.append([e[k] for k in keys])
         done.append((seed, res.profile, meas, no_spread(res), true))
         worst = MODULE_NAMES[int(e["mount_module"])]
@@ -695,6 +703,9 @@ def main() -> None:
             if not args.no_sensor_calibration:
                 sc = with_sensor_calibration(res, run_sensor_calibration(seed + 1000, true)[0])
             row = _tracker_row(est, meas, no_spread(res), true, r, sc)
+            if args.decompose and sc is not None:  # what is left with the sensor calibration
+                row["dec"] = [keypoint_rms(with_truth(sc, true, g), r) / row["true"]
+                              for g in GROUPS]  # fmt: skip
             if args.geometry_sensitivity:
                 rng = np.random.default_rng([seed, 17])
                 row["sens"] = [keypoint_rms(with_base_error(true, sd, rng), r) / row["true"]
@@ -704,6 +715,13 @@ def main() -> None:
                   f"{e['mcp_mm']:>5.1f} {m['mcp_mm']:>5.1f} " + _tracker_line(row))  # fmt: skip
         if real:
             print(_ratio_summary("real motion", real))
+        dec = [r["dec"] for r in real if "dec" in r]
+        if dec:
+            print("real motion, decomposition of the profile with the sensor calibration "
+                  f"(ratio {np.nanmean([r['r_sc'] for r in real]):.3f}) with one group set to "
+                  "the truth, mean ratio: "
+                  + ", ".join(f"{g} {v:.3f}"
+                              for g, v in zip(GROUPS, np.mean(dec, 0), strict=True)))  # fmt: skip
         if real and args.geometry_sensitivity:
             m = np.mean([r["sens"] for r in real], axis=0)
             print("real motion, geometry sensitivity (the true profile with only its bases off "
