@@ -63,18 +63,18 @@ from calibration.session import CalibrationError, PoseSegment, Quality
 from calibration.still import DEFAULT_STILL, estimate_gyro_bias, require_still
 from calibration.turns import DEFAULT_TURNS, TurnParams, estimate_gyro_matrices
 from calibration.wizard import (
-    _CHECK_EVERY,
-    _PROGRESS_EVERY_S,
+    CHECK_EVERY,
     MAX_ATTEMPTS,
     MAX_TURN_S,
     MOVE_DPS,
+    PROGRESS_EVERY_S,
     TURN_LEAD_S,
     Event,
     State,
     Take,
-    _checks,
-    _segment,
-    _still,
+    checks_as_dicts,
+    frames_still,
+    segment_from_frames,
 )
 from oolglove.hand.names import MODULE_NAMES, N_MODULES
 from oolglove.profile import CalibrationProfile, ProfileError
@@ -270,7 +270,7 @@ class SensorWizard:
                 self._turn_cut = True
         if self._state is State.COLLECTING:
             self._collect(t, a, g, out)
-        elif self._n % _CHECK_EVERY == 0:
+        elif self._n % CHECK_EVERY == 0:
             self._wait(t, out)
         return out
 
@@ -338,7 +338,7 @@ class SensorWizard:
                 rate = np.linalg.norm(g[tt >= tt[-1] - 0.1], axis=-1).mean(0)  # (6,) rad/s
             if float(rate.max()) > MOVE_DPS * np.pi / 180.0:
                 self._enter(State.WAITING_STILL, t, out)
-        elif self._state is State.WAITING_STILL and _still(a, g, 1.0, range(N_MODULES)):
+        elif self._state is State.WAITING_STILL and frames_still(a, g, 1.0, range(N_MODULES)):
             self._enter(State.COLLECTING, t, out)
             self._t_progress = -np.inf
 
@@ -353,11 +353,11 @@ class SensorWizard:
             return
         self._take.append((t, a, g))
         t0 = self._take[0][0]
-        if len(self._take) % _CHECK_EVERY == 0 and t - t0 >= 0.25:
+        if len(self._take) % CHECK_EVERY == 0 and t - t0 >= 0.25:
             recent = [r for r in self._take if r[0] >= t - 0.25]
             ra = np.array([r[1] for r in recent])
             rg = np.array([r[2] for r in recent])
-            moved = [i for i in range(N_MODULES) if not _still(ra, rg, 2.0, [i])]
+            moved = [i for i in range(N_MODULES) if not frames_still(ra, rg, 2.0, [i])]
             if moved:
                 if 0 in moved:
                     why = f"the glove moved while collecting {self._name}; hold it still"
@@ -370,7 +370,7 @@ class SensorWizard:
                 self._abort_take(t, why, "moved", out)
                 return
         need = self.timings.collect_s["face"]
-        if t - self._t_progress >= _PROGRESS_EVERY_S:
+        if t - self._t_progress >= PROGRESS_EVERY_S:
             self._t_progress = t
             frac = round(min(1.0, (t - t0) / need), 3)
             out.append(Event("progress", t, {"pose": self._name, "fraction": frac}))
@@ -400,7 +400,7 @@ class SensorWizard:
                     "accepted": ok,
                     "t0": round(float(tt[0]), 4),
                     "t1": round(float(tt[-1]), 4),
-                    "checks": _checks(qs),
+                    "checks": checks_as_dicts(qs),
                 },
             )
         )
@@ -443,7 +443,7 @@ class SensorWizard:
         face as ``turn_<k>``; then start the next turn's frames from this take's end."""
         frames = self._turn_frames
         if frames is not None and not self._turn_cut:
-            seg = _segment(f"turn_{len(self.faces)}", [f for f in frames if f[0] < t0])
+            seg = segment_from_frames(f"turn_{len(self.faces)}", [f for f in frames if f[0] < t0])
             if seg is not None:
                 self.turns.append(seg)
         self._turn_cut = False
@@ -464,7 +464,7 @@ class SensorWizard:
                     "t0": round(t0, 4),
                     "t1": round(t, 4),
                     "aborted": why,
-                    "checks": _checks([q]),
+                    "checks": checks_as_dicts([q]),
                 },
             )
         )
@@ -495,7 +495,11 @@ class SensorWizard:
             Event(
                 "estimate",
                 t,
-                {"passed": profile is not None, "checks": _checks(qs), "turns": len(self.turns)},
+                {
+                    "passed": profile is not None,
+                    "checks": checks_as_dicts(qs),
+                    "turns": len(self.turns),
+                },
             )
         )
         if profile is None:

@@ -87,8 +87,8 @@ TURN_LEAD_S = 0.5
 #: The longest turn kept (s of stream time from the previous accepted take's end); longer
 #: ones (a pose redone several times, a long wait) are dropped.
 MAX_TURN_S = 40.0
-_PROGRESS_EVERY_S = 0.1
-_CHECK_EVERY = 5  # frames between stillness checks
+PROGRESS_EVERY_S = 0.1
+CHECK_EVERY = 5  # frames between stillness checks
 
 
 class State(enum.StrEnum):
@@ -138,7 +138,9 @@ class WizardResult:
     session: CalibrationSession | None = None
 
 
-def _checks(qs) -> list[dict[str, Any]]:
+def checks_as_dicts(qs) -> list[dict[str, Any]]:
+    """The qualities as the ``checks`` field of the ``take`` and ``estimate`` events (name,
+    passed, reason, finite figures rounded to 5 digits)."""
     return [
         {
             "name": q.name,
@@ -257,7 +259,7 @@ class Wizard:
                 self._shake_frames.popleft()
         if self._state is State.COLLECTING:
             self._collect(t, a, g, out)
-        elif self._n % _CHECK_EVERY == 0:
+        elif self._n % CHECK_EVERY == 0:
             self._wait(t, out)
         return out
 
@@ -293,7 +295,7 @@ class Wizard:
             self._shake_frames, self._shake = deque(), None  # a new attempt: a new shake
         elif state is State.COLLECTING and self.pose.shake_before:
             if self._shake is None:  # after an aborted take the attempt's shake is kept
-                self._shake = _segment("shake", list(self._shake_frames))
+                self._shake = segment_from_frames("shake", list(self._shake_frames))
             self._shake_frames.clear()
         self._state, self._t_state = state, t
         self._take = []
@@ -333,7 +335,7 @@ class Wizard:
                 rate = np.linalg.norm(g[recent], axis=-1).mean(0)  # (6,) rad/s
             if float(rate.max()) > MOVE_DPS * DEG:
                 self._enter(State.WAITING_STILL, t, out)
-        elif self._state is State.WAITING_STILL and _still(a, g, 1.0, range(N_MODULES)):
+        elif self._state is State.WAITING_STILL and frames_still(a, g, 1.0, range(N_MODULES)):
             self._enter(State.COLLECTING, t, out)
             self._t_progress = -np.inf
 
@@ -355,12 +357,12 @@ class Wizard:
             return
         self._take.append((t, a, g))
         t0 = self._take[0][0]
-        if len(self._take) % _CHECK_EVERY == 0 and t - t0 >= 0.25:
+        if len(self._take) % CHECK_EVERY == 0 and t - t0 >= 0.25:
             recent = [r for r in self._take if r[0] >= t - 0.25]
             ra = np.array([r[1] for r in recent])
             rg = np.array([r[2] for r in recent])
             modules = [0] if p.fingers_move else range(N_MODULES)
-            if not _still(ra, rg, 4.0 if p.fingers_move else 2.0, modules):
+            if not frames_still(ra, rg, 4.0 if p.fingers_move else 2.0, modules):
                 what = "the hand moved" if p.fingers_move else "you moved"
                 self._abort_take(
                     t, f"{what} while collecting pose {p.name!r}; hold it still", "moved", out
@@ -368,7 +370,7 @@ class Wizard:
                 return
         own = self.timings.collect_s[p.name]
         need = own + (SPREAD_LEAD_S + self.timings.collect_s["spread"] if p.spread_after else 0.0)
-        if t - self._t_progress >= _PROGRESS_EVERY_S:
+        if t - self._t_progress >= PROGRESS_EVERY_S:
             self._t_progress = t
             data = {"pose": p.name, "fraction": round(min(1.0, (t - t0) / need), 3)}
             if p.spread_after:  # which part of the take: the person switches at "spread"
@@ -409,7 +411,7 @@ class Wizard:
                     "accepted": ok,
                     "t0": round(float(tt[0]), 4),
                     "t1": round(float(tt[-1]), 4),
-                    "checks": _checks(qs),
+                    "checks": checks_as_dicts(qs),
                 },
             )
         )
@@ -433,7 +435,7 @@ class Wizard:
         pose: the flex take ends with the fingers moving)."""
         frames, k = self._turn_frames, self._k
         if frames is not None and not self._turn_cut and k >= 1:
-            seg = _segment(f"turn_{k}", [f for f in frames if f[0] < t0])
+            seg = segment_from_frames(f"turn_{k}", [f for f in frames if f[0] < t0])
             if seg is not None:
                 self.accepted[seg.name] = seg
         self._turn_cut = False
@@ -458,7 +460,7 @@ class Wizard:
                     "t0": round(t0, 4),
                     "t1": round(t, 4),
                     "aborted": why,
-                    "checks": _checks([q]),
+                    "checks": checks_as_dicts([q]),
                 },
             )
         )
@@ -499,7 +501,11 @@ class Wizard:
             self._fail(t, "failed", f"cannot estimate the profile: {e}", out)
             return
         out.append(
-            Event("estimate", t, {"passed": report.passed, "checks": _checks(report.qualities)})
+            Event(
+                "estimate",
+                t,
+                {"passed": report.passed, "checks": checks_as_dicts(report.qualities)},
+            )
         )
         if profile is not None:
             self.result = WizardResult("ok", profile, report, self.takes, "", session)
@@ -527,7 +533,9 @@ class Wizard:
         out.append(Event("failed", t, {"status": status, "reason": reason}))
 
 
-def _segment(name: str, frames: list[tuple[float, np.ndarray, np.ndarray]]) -> PoseSegment | None:
+def segment_from_frames(
+    name: str, frames: list[tuple[float, np.ndarray, np.ndarray]]
+) -> PoseSegment | None:
     """The frames (t, accel, gyro) as a PoseSegment, or None when they cannot be one (too
     few, a module missing, absurd values)."""
     if len(frames) < 2:
@@ -544,7 +552,7 @@ def _segment(name: str, frames: list[tuple[float, np.ndarray, np.ndarray]]) -> P
         return None
 
 
-def _still(a: np.ndarray, g: np.ndarray, loose: float, modules) -> bool:
+def frames_still(a: np.ndarray, g: np.ndarray, loose: float, modules) -> bool:
     """Whether the frames a, g (n, 6, 3) are still for ``modules``: no mean rate above the
     still detector's ``gyro_mean_max`` (a steady turn), per-axis sd under ``loose`` times
     its thresholds, and no gravity drift between halves."""
