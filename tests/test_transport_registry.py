@@ -50,6 +50,8 @@ def test_parse_url():
         ("slcan:///dev/x?node=99", r"node=99: must be an integer in 0\.\.15"),
         ("sim://right?device=nope", "no simulated device registered as 'nope'"),
         ("sim://right?motion=dance", "motion must be one of rest, still"),
+        ("sim://right?procedure=sensors", "procedure only means something with motion=autopilot"),
+        ("sim://right?motion=autopilot&procedure=cats", "expected one of person, sensors"),
         ("replay:///no/such/file.oolraw", "no such capture file"),
         ("replay://", "needs a file"),
     ],
@@ -62,6 +64,13 @@ def test_bad_urls_get_specific_errors(url, match):
 def test_bad_url_is_a_value_error_too():
     with pytest.raises(ValueError):
         create_transport("bogus://x")
+
+
+def test_the_autopilot_procedure_is_chosen_by_the_url():
+    person = create_transport("sim://right?motion=autopilot")
+    sensors = create_transport("sim://right?motion=autopilot&procedure=sensors")
+    assert person.device.core.motion.procedure == "person"
+    assert sensors.device.core.motion.procedure == "sensors"
 
 
 def test_keyword_options_override_the_query():

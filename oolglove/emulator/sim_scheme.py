@@ -15,7 +15,9 @@ target and a ``side`` that disagree are refused). Option names take dashes or un
     seed, record (keep the last N sent messages by seq in ``transport.device.core.emitted``),
     device (attach to an `InProcessDevice` registered with `register_sim_device`).
     motion (``rest`` or a hand-simulator preset such as ``grasp``; see
-    `oolglove.emulator.options.MOTIONS`; as a keyword also any MotionSource object).
+    `oolglove.emulator.options.MOTIONS`; as a keyword also any MotionSource object),
+    procedure (with ``motion=autopilot``: ``person``, the default, or ``sensors``, the
+    glove's sensor calibration, `oolglove calibrate-sensors`).
 """
 
 from __future__ import annotations
@@ -83,6 +85,10 @@ def _from_url(url: TransportUrl, **options) -> InProcessTransport:
     side = _side(url, opts.get_str("side"))
     name = opts.get_str("device")
     motion = opts.pop_raw("motion")
+    procedure = opts.get_str("procedure")
+    if procedure is not None and motion != "autopilot":
+        raise BadUrl(f"{url.raw!r}: option procedure only means something with "
+                     f"motion=autopilot")  # fmt: skip
     unplug_after = opts.get_opt_float("unplug_after", lo=0.0)
     replug_after = opts.get_opt_float("replug_after", lo=0.0)
     if replug_after is not None and unplug_after is None:
@@ -119,7 +125,9 @@ def _from_url(url: TransportUrl, **options) -> InProcessTransport:
         raise BadUrl(f"{url.raw!r}: {exc}") from None
     if motion is None or isinstance(motion, str):
         try:
-            motion = make_motion(motion or DEFAULT_MOTION, side, settings["rate"], settings["seed"])
+            extra = {} if procedure is None else {"procedure": procedure}
+            motion = make_motion(motion or DEFAULT_MOTION, side, settings["rate"], settings["seed"],
+                                 **extra)  # fmt: skip
         except ValueError as exc:
             raise BadUrl(f"{url.raw!r}: {exc}") from None
     core = DeviceCore(device_cfg, motion=motion, record=record)
