@@ -86,7 +86,10 @@ def test_emulate_autopilot_prints_the_hand_and_writes_the_truth(tmp_path, capsys
     truth = tmp_path / "truth.json"
     argv = ["emulate", "--autopilot", "--seed", "9", "--duration", "0.2"]
     assert main([*argv, "--autopilot-truth", str(truth)]) == 0
-    assert "autopilot: a random right hand (seed 9), hand length" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "autopilot: a random right hand (seed 9), hand length" in out
+    palm = round(Autopilot(9).palm_length_mm())
+    assert f"palm length {palm} mm;" in out and 60 <= palm <= 140  # what a ruler would read
     assert _same(CalibrationProfile.load(truth), draw_true_profile(9))
     assert main([*argv, "--autopilot-truth", str(truth)]) == 2
     assert "exists" in capsys.readouterr().err  # never overwritten

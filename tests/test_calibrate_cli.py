@@ -48,8 +48,8 @@ def emulator(tmp: Path, seed: int, faults: str | None = None):
             if not line:
                 raise AssertionError(f"the emulator ended: {proc.stderr.read()}")
             head += line
-        m = re.search(r"hand length (\d+) mm, hand breadth (\d+) mm", head)
-        yield link, (m.group(1), m.group(2)), truth
+        m = re.search(r"hand length (\d+) mm, hand breadth (\d+) mm, palm length (\d+) mm", head)
+        yield link, (m.group(1), m.group(2), m.group(3)), truth
     finally:
         proc.send_signal(signal.SIGINT)
         try:
@@ -68,7 +68,7 @@ def pty_run(tmp_path_factory):
     """One whole wizard under a pty, with a take that wobbles (redone)."""
     tmp = tmp_path_factory.mktemp("calib")
     folder = tmp / "profiles"
-    with emulator(tmp, 11, "wobble:flat") as (link, (length, breadth), truth):
+    with emulator(tmp, 11, "wobble:flat") as (link, (length, breadth, palm), truth):
         t0 = time.monotonic()
         child = pexpect.spawn(
             CLI[0],
@@ -82,7 +82,7 @@ def pty_run(tmp_path_factory):
         child.expect("Hand breadth, mm")
         child.sendline(breadth)
         child.expect("Palm length, mm")
-        child.sendline("")  # Enter skips it
+        child.sendline(palm)  # the emulator printed it, as a ruler would read it
         child.expect("Pose 1/6: Flat hand")
         for text in ("waiting for movement", "waiting still", "collecting", "redo pose flat",
                      "attempt 2", "take accepted", "Pose 2/6: Thumb up", "Pose 3/6: Palm up",
@@ -170,7 +170,7 @@ def test_a_sensor_calibration_is_kept_and_a_bad_one_refused(pty_run, capsys):
 
 def test_ctrl_c_leaves_no_partial_profile(tmp_path):
     folder = tmp_path / "profiles"
-    with emulator(tmp_path, 12) as (link, (length, breadth), _):
+    with emulator(tmp_path, 12) as (link, (length, breadth, _palm), _):
         proc = subprocess.Popen(
             [*CLI, "calibrate", f"serial://{link}", "--person", "bo", "--fast", "--jsonl",
              "--hand-length", length, "--hand-breadth", breadth],

@@ -101,7 +101,7 @@ def _autopilot(args: argparse.Namespace, core) -> None:
     length, breadth = pilot.measurements_mm()
     sys.stdout.write(
         f"autopilot: a random {args.side} hand (seed {args.seed}), hand length {length:.0f} mm, "
-        f"hand breadth {breadth:.0f} mm; it performs "
+        f"hand breadth {breadth:.0f} mm, palm length {pilot.palm_length_mm():.0f} mm; it performs "
         + ("the sensor calibration's faces" if procedure == "sensors" else "the wizard's poses")
         + f" once streaming starts ({pilot.duration_s:.0f} s)"
         + (f", faults {args.autopilot_faults}" if faults else "")
