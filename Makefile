@@ -27,9 +27,11 @@ DEMO_ARGS ?= $(if $(DEMO_MOTION),--motion $(DEMO_MOTION) --duration 10)
 demo: $(STAMP_RUN)
 	$(BIN)/oolglove demo $(DEMO_ARGS)
 
+# two workers (the CI machine has two cores); a test file stays on one worker, so its
+# module fixtures (a whole wizard under a pty, a trained checkpoint) run once
 test: $(STAMP_DEV)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 lint: $(STAMP_DEV)
 	$(BIN)/ruff check .

@@ -75,13 +75,17 @@ class PriorSD:
     added to each lever arm's standard error (mounts, a hand not exactly flat),
     ``max_innovation`` a lever arm further from the prior than this (sigma) is not used,
     ``max_pose_deg`` nor is a module whose orientation relative to the hand module during
-    the shake is this far from the flat pose's (a bent finger, a loose module). The thumb
-    CMC's 10 mm: the recorded real hands of ../shared/data/handmotion put it 10-45 mm from
-    the scaled skeleton's (mostly across the hand), so a tighter prior would reject their
-    thumbs' lever arms."""
+    the shake is this far from the flat pose's (a bent finger, a loose module). The MCPs'
+    6 mm and the thumb CMC's 20 mm come from the recorded real hands of
+    ../shared/data/handmotion: their finger MCPs sit 2-12 mm from the scaled skeleton's per
+    axis (the skeleton has no metacarpal arch: every MCP at z = 0, where the recordings'
+    index and little MCPs are 7.7 mm lower), their thumb CMCs 10-47 mm (mostly across the
+    hand). With the earlier 3 mm and 10 mm the fit pulled those hands' bases toward the
+    skeleton, and through the middle MCP (fixed on H's x axis) moved every other base with
+    the hand module: 1.5-3 mm on every recorded hand (tools/bench_calibration.py)."""
 
-    mcp_m: float = 0.003
-    cmc_m: float = 0.010
+    mcp_m: float = 0.006
+    cmc_m: float = 0.020
     bone_frac: float = 0.06
     sensor_m: float = 0.003
     hand_sensor_m: float = 0.004
