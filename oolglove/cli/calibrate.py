@@ -21,6 +21,8 @@ import sys
 import time
 from pathlib import Path
 
+from oolglove.cli._wizard_face import RichWizardFace
+
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 NO_SAMPLES_S = 5.0
 
@@ -168,110 +170,47 @@ class _JsonFace:
         pass
 
 
-_STATE_TEXT = {
-    "waiting_movement": "waiting for movement: move into the pose",
-    "waiting_still": "waiting still: hold the pose still",
-    "collecting": "collecting: keep holding",
-    "done": "done",
-}
+class _RichFace(RichWizardFace):
+    """The terminal view (rich): a panel per pose with its drawing, a line per state, a
+    progress bar (`oolglove.cli._wizard_face`)."""
 
-
-class _RichFace:
-    """The terminal view (rich): a panel per pose, a line per state, a progress bar."""
+    prog, what, redo = "oolglove calibrate", "calibration", "redo pose"
 
     def __init__(self) -> None:
-        from rich.console import Console
-
-        # soft_wrap: lines (paths, reasons) are never broken where a reader or pexpect
-        # would not expect it
-        self.console = Console(highlight=False, markup=False, soft_wrap=True)
-        self._progress = None
-        self._task = None
-        self._pose = None
+        super().__init__()
         self._phase = None
 
-    def _stop_bar(self) -> None:
-        if self._progress is not None:
-            self._progress.stop()
-            self._progress = None
+    def start_line(self, d: dict) -> str:
+        return (
+            f"Calibrating the {d['side']} hand: {len(d['poses'])} poses, about 45 s "
+            f"(at most {d['time_limit_s']:g} s). Ctrl-C stops; nothing is written."
+        )
 
-    def events(self, events) -> None:
+    def pose_panel(self, d: dict):
         from rich.panel import Panel
-        from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn
         from rich.text import Text
 
         from calibration.poses import SCRIPT
 
-        c = self.console
-        for e in events:
-            d = e.data
-            if e.kind == "start":
-                c.print(
-                    f"Calibrating the {d['side']} hand: {len(d['poses'])} poses, about 45 s "
-                    f"(at most {d['time_limit_s']:g} s). Ctrl-C stops; nothing is written."
-                )
-            elif e.kind == "pose":
-                self._pose = next(p for p in SCRIPT if p.name == d["pose"])
-                again = f" (attempt {d['attempt']})" if d["attempt"] > 1 else ""
-                body = Text(self._pose.art.strip("\n") + "\n\n" + d["instruction"])
-                c.print(
-                    Panel(
-                        body,
-                        title=f"Pose {d['index']}/{d['count']}: {d['title']}{again}",
-                        expand=False,
-                    )
-                )
-            elif e.kind == "state":
-                text = _STATE_TEXT[d["state"]]
-                if d["state"] == "collecting" and d["pose"] == "flex":
-                    text = "collecting: now curl and stretch all fingers and the thumb, slowly"
-                c.print(f"  [{d['pose']}] {text}")
-                if d["state"] == "collecting":
-                    self._phase = None
-                    self._progress = Progress(
-                        TextColumn("  collecting"),
-                        BarColumn(),
-                        TaskProgressColumn(),
-                        console=c,
-                        transient=True,
-                    )
-                    self._task = self._progress.add_task("collect", total=1.0)
-                    self._progress.start()
-            elif e.kind == "progress" and self._progress is not None:
-                if d.get("phase") == "spread" and self._phase != "spread":
-                    c.print(f"  [{d['pose']}] now, fingers straight, spread them apart "
-                            f"and together (thumb out, middle side to side)")  # fmt: skip
-                self._phase = d.get("phase")
-                self._progress.update(self._task, completed=d["fraction"])
-            elif e.kind == "take":
-                self._stop_bar()
-                if d["accepted"]:
-                    c.print(f"  [{d['pose']}] [ok] take accepted")
-                else:
-                    why = "; ".join(ch["reason"] for ch in d["checks"] if not ch["passed"])
-                    c.print(f"  [{d['pose']}] [poor] {why}")
-            elif e.kind == "redo":
-                c.print(f"  redo pose {d['pose']}: {d['reason']}")
-            elif e.kind == "estimate":
-                bad = [ch for ch in d["checks"] if not ch["passed"]]
-                c.print(
-                    "  estimate: "
-                    + ("all checks passed" if not bad else f"{len(bad)} checks failed")
-                )
-            elif e.kind == "failed":
-                self._stop_bar()
-                c.print(f"calibration {d['status']}: {d['reason']}")
+        pose = next(p for p in SCRIPT if p.name == d["pose"])
+        again = f" (attempt {d['attempt']})" if d["attempt"] > 1 else ""
+        body = Text(pose.art.strip("\n") + "\n\n" + d["instruction"])
+        title = f"Pose {d['index']}/{d['count']}: {d['title']}{again}"
+        return Panel(body, title=title, expand=False)
 
-    def info(self, text: str) -> None:
-        self._stop_bar()
-        self.console.print(text)
+    def state_text(self, d: dict) -> str:
+        if d["state"] == "collecting" and d["pose"] == "flex":
+            return "collecting: now curl and stretch all fingers and the thumb, slowly"
+        return super().state_text(d)
 
-    def error(self, text: str, code: int) -> None:
-        self._stop_bar()
-        print(f"oolglove calibrate: {text}", file=sys.stderr, flush=True)
+    def on_collecting(self) -> None:
+        self._phase = None
 
-    def close(self) -> None:
-        self._stop_bar()
+    def on_progress(self, d: dict) -> None:
+        if d.get("phase") == "spread" and self._phase != "spread":
+            self.console.print(f"  [{d['pose']}] now, fingers straight, spread them apart "
+                               f"and together (thumb out, middle side to side)")  # fmt: skip
+        self._phase = d.get("phase")
 
 
 # ---------------------------------------------------------------------------------- run

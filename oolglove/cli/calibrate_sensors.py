@@ -19,8 +19,8 @@ import sys
 import time
 from pathlib import Path
 
+from oolglove.cli._wizard_face import RichWizardFace
 from oolglove.cli.calibrate import (
-    _STATE_TEXT,
     EXIT_FAILED,
     EXIT_INTERRUPTED,
     EXIT_OK,
@@ -85,83 +85,27 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-class _RichFace:
-    """The terminal view (rich): a panel per face, a line per state, a progress bar."""
+class _RichFace(RichWizardFace):
+    """The terminal view (rich): a panel per face, a line per state, a progress bar
+    (`oolglove.cli._wizard_face`)."""
 
-    def __init__(self) -> None:
-        from rich.console import Console
+    prog, what, redo = "oolglove calibrate-sensors", "sensor calibration", "redo"
 
-        self.console = Console(highlight=False, markup=False, soft_wrap=True)
-        self._progress = None
-        self._task = None
+    def start_line(self, d: dict) -> str:
+        return (f"Sensor calibration of the {d['side']} glove: {d['faces']} still faces, "
+                f"about a minute (at most {d['time_limit_s']:g} s). Hold the hand rigid, "
+                f"fingers straight and together. Ctrl-C stops; nothing is written.")  # fmt: skip
 
-    def _stop_bar(self) -> None:
-        if self._progress is not None:
-            self._progress.stop()
-            self._progress = None
-
-    def events(self, events) -> None:
+    def pose_panel(self, d: dict):
         from rich.panel import Panel
-        from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn
         from rich.text import Text
 
-        c = self.console
-        for e in events:
-            d = e.data
-            if e.kind == "start":
-                c.print(
-                    f"Sensor calibration of the {d['side']} glove: {d['faces']} still faces, "
-                    f"about a minute (at most {d['time_limit_s']:g} s). Hold the hand rigid, "
-                    f"fingers straight and together. Ctrl-C stops; nothing is written."
-                )
-            elif e.kind == "pose":
-                again = f" (attempt {d['attempt']})" if d["attempt"] > 1 else ""
-                title = f"Face {d['index']}/{d['count']}: {d['title']}{again}"
-                c.print(Panel(Text(d["instruction"]), title=title, expand=False))
-            elif e.kind == "state":
-                text = _STATE_TEXT[d["state"]].replace("the pose", "the face")
-                c.print(f"  [{d['pose']}] {text}")
-                if d["state"] == "collecting":
-                    self._progress = Progress(
-                        TextColumn("  collecting"),
-                        BarColumn(),
-                        TaskProgressColumn(),
-                        console=c,
-                        transient=True,
-                    )
-                    self._task = self._progress.add_task("collect", total=1.0)
-                    self._progress.start()
-            elif e.kind == "progress" and self._progress is not None:
-                self._progress.update(self._task, completed=d["fraction"])
-            elif e.kind == "take":
-                self._stop_bar()
-                if d["accepted"]:
-                    c.print(f"  [{d['pose']}] [ok] take accepted")
-                else:
-                    why = "; ".join(ch["reason"] for ch in d["checks"] if not ch["passed"])
-                    c.print(f"  [{d['pose']}] [poor] {why}")
-            elif e.kind == "redo":
-                c.print(f"  redo {d['pose']}: {d['reason']}")
-            elif e.kind == "estimate":
-                bad = [ch for ch in d["checks"] if not ch["passed"]]
-                c.print(
-                    "  estimate: "
-                    + ("all checks passed" if not bad else f"{len(bad)} checks failed")
-                )
-            elif e.kind == "failed":
-                self._stop_bar()
-                c.print(f"sensor calibration {d['status']}: {d['reason']}")
+        again = f" (attempt {d['attempt']})" if d["attempt"] > 1 else ""
+        title = f"Face {d['index']}/{d['count']}: {d['title']}{again}"
+        return Panel(Text(d["instruction"]), title=title, expand=False)
 
-    def info(self, text: str) -> None:
-        self._stop_bar()
-        self.console.print(text)
-
-    def error(self, text: str, code: int) -> None:
-        self._stop_bar()
-        print(f"oolglove calibrate-sensors: {text}", file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        self._stop_bar()
+    def state_text(self, d: dict) -> str:
+        return super().state_text(d).replace("the pose", "the face")
 
 
 def run(args: argparse.Namespace) -> int:
