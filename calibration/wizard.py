@@ -221,8 +221,13 @@ class Wizard:
         t = float(t)
         if not t > self._t_last:
             raise CalibrationError(f"t: timestamps must increase; {t!r} after {self._t_last!r}")
-        a = np.asarray(accel, float).reshape(N_MODULES, 3)
-        g = np.asarray(gyro, float).reshape(N_MODULES, 3)
+        try:
+            a = np.asarray(accel, float).reshape(N_MODULES, 3)
+            g = np.asarray(gyro, float).reshape(N_MODULES, 3)
+        except (TypeError, ValueError) as e:
+            raise CalibrationError(
+                f"frame: accel and gyro must be ({N_MODULES}, 3) numbers (modules, xyz): {e}"
+            ) from None
         self._t_last = t
         out = self._pending
         self._pending = []

@@ -149,11 +149,16 @@ def test_a_module_that_stops_answering_aborts_the_take():
     assert wz.result.status == "ok"
 
 
-def test_timestamps_must_increase():
+def test_timestamps_must_increase_and_frames_have_six_modules():
     wz = Wizard()
     wz.feed(1.0, np.zeros((6, 3)), np.zeros((6, 3)))
     with pytest.raises(CalibrationError, match="increase"):
         wz.feed(1.0, np.zeros((6, 3)), np.zeros((6, 3)))
+    with pytest.raises(CalibrationError, match=r"must be \(6, 3\) numbers"):
+        wz.feed(2.0, np.zeros((5, 3)), np.zeros((6, 3)))
+    with pytest.raises(CalibrationError, match=r"must be \(6, 3\) numbers"):
+        wz.feed(3.0, np.zeros((6, 3)), [["a"] * 3] * 6)
+    assert wz.last_t == 1.0  # a refused frame leaves the wizard where it was
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
