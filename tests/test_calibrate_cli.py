@@ -27,6 +27,7 @@ from calibration import CalibrationError
 from calibration.recording import read_session
 from oolglove.cli.main import main
 from oolglove.profile import CalibrationProfile
+from tests.processes import finish
 
 pytestmark = pytest.mark.timeout(120)
 CLI = [sys.executable, "-m", "oolglove.cli.main"]
@@ -182,7 +183,7 @@ def test_ctrl_c_leaves_no_partial_profile(tmp_path):
             if events[-1]["event"] == "state" and events[-1]["state"] == "collecting":
                 proc.send_signal(signal.SIGINT)
                 break
-        rest, err = proc.communicate(timeout=20)
+        rest, err = finish(proc, 20.0, "calibrate after Ctrl-C")
     events += [json.loads(line) for line in rest.splitlines()]
     assert proc.returncode == 130, err
     assert events[-1]["event"] == "interrupted" and "Traceback" not in err

@@ -23,6 +23,7 @@ import pytest
 
 from oolglove.cli.main import main
 from oolglove.profile import CalibrationProfile
+from tests.processes import finish
 
 pytestmark = pytest.mark.timeout(120)
 CLI = [sys.executable, "-m", "oolglove.cli.main"]
@@ -107,7 +108,7 @@ def test_ctrl_c_leaves_no_file_and_jsonl_parses(tmp_path):
             if events[-1]["event"] == "state" and events[-1]["state"] == "collecting":
                 proc.send_signal(signal.SIGINT)
                 break
-        rest, err = proc.communicate(timeout=20)
+        rest, err = finish(proc, 20.0, "calibrate-sensors after Ctrl-C")
     events += [json.loads(line) for line in rest.splitlines()]
     assert proc.returncode == 130, err
     kinds = [e["event"] for e in events]

@@ -31,6 +31,7 @@ from oolglove.transport import (
 )
 from oolglove.transport.capture import MAGIC, RECORD, CaptureWriter, open_capture
 from oolglove.transport.errors import open_error
+from tests.processes import finish
 
 pytestmark = pytest.mark.timeout(90)
 
@@ -375,7 +376,7 @@ def test_ctrl_c_stops_with_the_final_block(tmp_path):
     )
     time.sleep(2.0)
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=20)
+    out, err = finish(proc, 20.0, "inspect after Ctrl-C")
     assert proc.returncode == 0, err
     assert "Traceback" not in err
     assert "device  right glove" in out  # the final block

@@ -11,6 +11,7 @@ import pytest
 
 from oolglove.bus import BusConfig, Subscriber, keys, open_session
 from tests.bus_fixtures import free_port, listen_config, wait_for
+from tests.processes import finish
 
 pytestmark = pytest.mark.timeout(90)
 
@@ -75,12 +76,7 @@ def _stop(p, sig):
     """Send sig and wait up to 20 s; a streamer that does not stop is killed (never left
     running after the test) and the test fails saying so."""
     p.send_signal(sig)
-    try:
-        out, err = p.communicate(timeout=20)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        _, err = p.communicate()
-        pytest.fail(f"the streamer did not stop within 20 s of {sig!r}; stderr: {err[-2000:]}")
+    out, err = finish(p, 20.0, f"the streamer, sent {sig!r},")
     return p.returncode, out, err
 
 
