@@ -169,6 +169,24 @@ def test_a_sensor_calibration_is_kept_and_a_bad_one_refused(pty_run, capsys):
         assert not (tmp / "x.json").exists()
 
 
+def test_a_sensor_calibration_of_another_glove_is_refused(tmp_path, capsys, monkeypatch):
+    from dataclasses import replace
+
+    from oolglove.emulator.core import DeviceConfig
+
+    monkeypatch.setenv("OOLGLOVE_PROFILE_DIR", str(tmp_path))
+    profile = CalibrationProfile.default("right")
+    other = tmp_path / "other.sensors.json"
+    matrix = ((1.001, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    replace(profile, imus=tuple(replace(m, gyro_matrix=matrix) for m in profile.imus),
+            quality={"glove_serial": DeviceConfig().serial_number + 1}).save(other)  # fmt: skip
+    code, text = _run(["calibrate", "sim://right", "--non-interactive", "--hand-length", "190",
+                       "--hand-breadth", "85", "--sensors", str(other)], capsys)  # fmt: skip
+    want = f"the calibration of glove {DeviceConfig().serial_number + 1}, this is glove"
+    assert code == 2 and want in text and "Traceback" not in text, text
+    assert not list(tmp_path.glob("*.mcap")) and not list(tmp_path.glob("*-right.json"))
+
+
 def test_ctrl_c_leaves_no_partial_profile(tmp_path):
     folder = tmp_path / "profiles"
     with emulator(tmp_path, 12) as (link, (length, breadth, _palm), _):

@@ -22,6 +22,7 @@ import pexpect
 import pytest
 
 from oolglove.cli.main import main
+from oolglove.emulator.core import DeviceConfig
 from oolglove.profile import CalibrationProfile
 from tests.processes import finish
 
@@ -86,6 +87,7 @@ def test_the_procedure_runs_end_to_end_under_a_pty(tmp_path):
         np.testing.assert_allclose(est.accel_matrix, 0.5 * (ma + ma.T), atol=1e-3)
         np.testing.assert_allclose(est.gyro_matrix, t.gyro_matrix, atol=0.02)  # frame: R
     assert profile.quality["sensor_calibration.faces"] == 12
+    assert profile.quality["glove_serial"] == DeviceConfig().serial_number  # whose sensors
     report = (tmp_path / "cal" / "glove.sensors.report.txt").read_text()
     assert "PASS" in report and "face_12 attempt 1" in report and "accepted" in report
     assert "gyro  M" in report and "--sensors" in report

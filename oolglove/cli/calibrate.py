@@ -349,11 +349,22 @@ def _sensor_calibration(path: str | None):
     return sensors
 
 
-def _check_sensor_side(args, side: str) -> None:
+def _check_sensor_side(args, side: str, serial: int | None = None) -> None:
+    """A usage error when the ``--sensors`` file is of another glove: the other side, or
+    (live, when both are known) another serial number."""
+    from oolglove.cli.calibrate_sensors import GLOVE_SERIAL_FIELD
+
     sensors = args.sensor_profile
-    if sensors is not None and sensors.side != side:
+    if sensors is None:
+        return
+    if sensors.side != side:
         raise _Usage(f"--sensors {args.sensors}: a {sensors.side} glove's calibration, "
                      f"this is the {side} glove")  # fmt: skip
+    theirs = (sensors.quality or {}).get(GLOVE_SERIAL_FIELD)
+    if serial is not None and theirs is not None and int(theirs) != int(serial):
+        raise _Usage(f"--sensors {args.sensors}: the calibration of glove {int(theirs)}, this "
+                     f"is glove {int(serial)}; calibrate this glove's sensors first "
+                     f"(oolglove calibrate-sensors)")  # fmt: skip
 
 
 def _from_recording(args, face, person, store) -> int:
@@ -413,7 +424,7 @@ def _live(args, face, person, store, meas, timing_name, timings) -> int:
                     EXIT_USAGE,
                 )
                 return EXIT_USAGE
-            _check_sensor_side(args, side)
+            _check_sensor_side(args, side, getattr(info, "serial_number", None))
             store.dir.mkdir(parents=True, exist_ok=True)
             stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
             rec_path = store.dir / f"{person}-{side}.session-{stamp}.mcap"

@@ -189,16 +189,26 @@ def _live(args, face, out: Path, timings) -> int:
     except (TransportError, OSError) as e:
         face.error(str(e), EXIT_FAILED)
         return EXIT_FAILED
-    return _finish(args, face, out, wizard.result)
+    return _finish(args, face, out, wizard.result, getattr(info, "serial_number", None))
 
 
-def _finish(args, face, out: Path, result) -> int:
+#: The profile ``quality`` field naming the glove (its DeviceInfo serial number) whose
+#: sensors the file describes; `oolglove calibrate --sensors` refuses another glove's.
+GLOVE_SERIAL_FIELD = "glove_serial"
+
+
+def _finish(args, face, out: Path, result, serial: int | None = None) -> int:
+    from dataclasses import replace
+
     from oolglove.atomic_file import write_atomic
 
     code = {"ok": EXIT_OK, "timeout": EXIT_TIMEOUT}.get(result.status, EXIT_FAILED)
     if result.profile is None:
         face.error(f"sensor calibration {result.status}: {result.reason}; nothing written", code)
         return code
+    if serial is not None:  # which glove these matrices belong to
+        quality = {**(result.profile.quality or {}), GLOVE_SERIAL_FIELD: int(serial)}
+        result = replace(result, profile=replace(result.profile, quality=quality))
     report = Path(str(out.with_suffix("")) + ".report.txt")
     with _signals_held() as got:
         try:
