@@ -45,7 +45,7 @@ from calibration.leverarm import (
     fit_geometry,
 )
 from calibration.mounts import DEFAULT_MOUNT, MountParams, estimate_mounts
-from calibration.session import CalibrationError, CalibrationSession, Quality
+from calibration.session import CalibrationError, CalibrationSession, PoseSegment, Quality
 from calibration.spread import estimate_spread_arms
 from calibration.still import DEFAULT_STILL, StillParams, estimate_gyro_bias
 from calibration.turns import DEFAULT_TURNS, TurnParams, estimate_gyro_matrices
@@ -106,6 +106,20 @@ def _known_matrices(sensors: CalibrationProfile):
     gyro = [None if m.gyro_matrix is None else np.array(m.gyro_matrix, float)
             for m in imus]  # fmt: skip
     return accel, gyro
+
+
+def _gyro_corrected(seg: PoseSegment, bias: np.ndarray, matrices) -> PoseSegment:
+    """``seg`` with module i's gyro replaced by ``bias_i + M_i^-1 (gyro_i - bias_i)`` where
+    ``matrices[i]`` (``gyro_meas = M @ omega + bias``) is known: the bias stays for the
+    estimators that subtract it themselves. rad/s, sensor frames."""
+    if all(m is None for m in matrices):
+        return seg
+    gyro = np.array(seg.gyro, float)
+    for i, m in enumerate(matrices):
+        if m is not None:
+            a = np.linalg.inv(np.asarray(m, float))
+            gyro[:, i] = bias[i] + (gyro[:, i] - bias[i]) @ a.T
+    return replace(seg, gyro=gyro)
 
 
 def estimate_profile(
@@ -171,14 +185,22 @@ def estimate_profile(
         )
     gyro_matrices: list = [None] * 6
     turns = session.poses("turn")
-    if known_gyro is None and turns:
+    if known_gyro is not None:
+        gyro_matrices = list(known_gyro)
+    elif turns:
         for e in estimate_gyro_matrices(turns, bias, fits, turn_params):
             qs.append(e.quality)
             gyro_matrices[e.module] = e.profile_matrix
+
+    def rates_corrected(seg: PoseSegment | None) -> PoseSegment | None:
+        """``seg`` with each module's rates through its gyro matrix (bias kept): what the
+        moving takes' estimators see is then the calibrated rate."""
+        return None if seg is None else _gyro_corrected(seg, bias, gyro_matrices)
+
     mounts, pose_q = estimate_mounts(
         flat,
         session.pose("vertical"),
-        session.pose("flex"),
+        rates_corrected(session.pose("flex")),
         session.side,
         fits,
         bias,
@@ -195,7 +217,7 @@ def estimate_profile(
         geometry = HandGeometry.average_adult(session.side)
         qs.append(Quality("geometry", True, {}, "not run: no measurements; average adult hand"))
     positions: list[tuple | None] = [None] * 6
-    shake = session.pose("shake")
+    shake = rates_corrected(session.pose("shake"))
     if not leverarm or shake is None:
         why = "not run: no shake take" if leverarm else "not run (leverarm=False)"
         qs.append(Quality("leverarm", True, {}, f"{why}; geometry from the measurements"))
@@ -219,7 +241,7 @@ def estimate_profile(
                          zip(MODULE_NAMES[1:], la.residual_ms2[1:], strict=True)})  # fmt: skip
             qs.append(Quality("leverarm", True, figs))
             arms = None
-            flex = session.pose("flex")
+            flex = rates_corrected(session.pose("flex"))
             if flexarm and flex is not None and segments == DEFAULT_SEGMENTS:
                 try:
                     f12 = coupling_flex_functions(session.side)
@@ -228,7 +250,7 @@ def estimate_profile(
                 except CalibrationError as e:
                     qs.append(Quality("flexarm", True, {}, f"not used: {e}"))
             spread_arms = None
-            spread = session.pose("spread")
+            spread = rates_corrected(session.pose("spread"))
             if spread is not None and segments == DEFAULT_SEGMENTS:
                 try:
                     spread_arms = estimate_spread_arms(spread, bias, fits, q_mounts)
@@ -257,8 +279,6 @@ def estimate_profile(
             kw = {"accel_bias": tuple(f.bias), "accel_scale": tuple(f.scale)}
             if f.cross_axis:
                 kw["accel_matrix"] = tuple(map(tuple, f.matrix))
-        if known_gyro is not None:
-            gyro_matrices[i] = known_gyro[i]
         if gyro_matrices[i] is not None:
             kw["gyro_matrix"] = tuple(map(tuple, np.asarray(gyro_matrices[i], float)))
         imus.append((i, segments[i], tuple(mounts[i].q_segment_sensor), tuple(bias[i]), kw))

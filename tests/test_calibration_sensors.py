@@ -72,3 +72,20 @@ def test_estimate_profile_keeps_a_sensor_calibrations_matrices_and_fits_the_bias
         assert np.abs(np.subtract(est.accel_bias, t.accel_bias)).max() < 0.01  # m/s^2
     with pytest.raises(CalibrationError, match="sensors: expected a CalibrationProfile"):
         estimate_profile(s, sensors="glove.json")
+
+
+def test_the_moving_takes_see_the_rates_through_the_gyro_matrices():
+    from calibration.estimate import _gyro_corrected
+
+    session, _ = simulate_session(seed=1, faces=False, turns=False)
+    flex = session.pose("flex")
+    bias = np.full((6, 3), 0.01)
+    m = np.eye(3) + np.array([[0.004, 0.006, 0.0], [-0.003, -0.002, 0.005], [0.0, 0.007, 0.003]])
+    # the measured rates of a module whose true rates are the take's: M omega + bias
+    measured = flex.gyro.copy()
+    measured[:, 2] = (flex.gyro[:, 2] @ m.T) + bias[2]
+    seg = replace(flex, gyro=measured)
+    out = _gyro_corrected(seg, bias, [None, None, m, None, None, None])
+    np.testing.assert_allclose(out.gyro[:, 2] - bias[2], flex.gyro[:, 2], atol=1e-12)
+    np.testing.assert_array_equal(out.gyro[:, 0], measured[:, 0])  # no matrix: unchanged
+    assert _gyro_corrected(seg, bias, [None] * 6) is seg
