@@ -11,10 +11,11 @@ The procedure (:class:`SensorWizard`, frames in, events out like
 :class:`calibration.wizard.Wizard`): the glove (on the hand, held rigid, fingers straight and
 together; or on a box) is held still in :data:`N_FACES` distinct orientations. Per face the
 states are ``waiting_movement -> waiting_still -> collecting -> done`` (the wizard's
-:class:`~calibration.wizard.State`, its movement threshold and stillness tests):
+:class:`~calibration.pose_machine.State`; the machinery, its movement threshold and stillness
+tests are :class:`calibration.pose_machine.PoseMachine`'s, shared with the person's wizard):
 
 * ``waiting_movement``: until some module turns faster than
-  :data:`calibration.wizard.MOVE_DPS`; ``waiting_still``: until every module has been still
+  :data:`calibration.pose_machine.MOVE_DPS`; ``waiting_still``: until every module has been still
   for ``timings.still_s``;
 * ``collecting``: ``timings.collect_s["face"]`` seconds (1.5 s normal, 1.25 s fast); a module
   that moves (sd over twice the still thresholds; a finger module alone: it moved on the
@@ -28,7 +29,7 @@ states are ``waiting_movement -> waiting_still -> collecting -> done`` (the wiza
   down, then six diagonals).
 
 Between accepted faces the frames are kept (as the person's wizard does): when face k (k >= 2)
-is accepted, the frames from face k-1's last :data:`~calibration.wizard.TURN_LEAD_S` s up to
+is accepted, the frames from face k-1's last :data:`~calibration.pose_machine.TURN_LEAD_S` s up to
 face k's take start are ``turn_<k-1>`` (the glove turning, still at both ends): the gyro
 matrices (:mod:`calibration.turns`). The session fails after ``time_limit_s`` s of stream
 time (:data:`TIME_LIMIT_S`) and on ``timings.pose_timeout_s`` without progress.
@@ -50,7 +51,6 @@ Events (``Event.kind``, ``Event.as_dict()``): ``start``, ``pose`` (one per face 
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
@@ -58,24 +58,19 @@ import numpy as np
 
 from calibration.accel import GRAVITY, estimate_accel
 from calibration.estimate import CalibrationReport
-from calibration.poses import PoseTimings
-from calibration.session import CalibrationError, PoseSegment, Quality
-from calibration.still import DEFAULT_STILL, estimate_gyro_bias, require_still
-from calibration.turns import DEFAULT_TURNS, TurnParams, estimate_gyro_matrices
-from calibration.wizard import (
-    CHECK_EVERY,
+from calibration.pose_machine import (
     MAX_ATTEMPTS,
-    MAX_TURN_S,
-    MOVE_DPS,
-    PROGRESS_EVERY_S,
-    TURN_LEAD_S,
     Event,
+    PoseMachine,
     State,
     Take,
     checks_as_dicts,
     frames_still,
-    segment_from_frames,
 )
+from calibration.poses import PoseTimings
+from calibration.session import CalibrationError, PoseSegment, Quality
+from calibration.still import DEFAULT_STILL, estimate_gyro_bias, require_still
+from calibration.turns import DEFAULT_TURNS, TurnParams, estimate_gyro_matrices
 from oolglove.hand.names import MODULE_NAMES, N_MODULES
 from oolglove.profile import CalibrationProfile, ProfileError
 
@@ -156,10 +151,13 @@ class SensorResult:
     turns: list[PoseSegment] = field(default_factory=list)
 
 
-class SensorWizard:
+class SensorWizard(PoseMachine):
     """The sensor-calibration state machine (see the module docstring). ``side``
     "right"/"left" (only the instructions' wording and the profile's side); ``timings``
     :data:`NORMAL` or :data:`FAST`; ``time_limit_s`` s of stream time."""
+
+    holder = "the glove"
+    whole = "procedure"
 
     def __init__(
         self,
@@ -169,8 +167,6 @@ class SensorWizard:
         time_limit_s: float = TIME_LIMIT_S,
         min_separation_deg: float = MIN_SEPARATION_DEG,
     ) -> None:
-        if side not in ("right", "left"):
-            raise CalibrationError(f"side: expected 'right' or 'left', got {side!r}")
         if not isinstance(timings, PoseTimings) or "face" not in timings.collect_s:
             raise CalibrationError(
                 f"timings: expected calibration.sensorcal.NORMAL or FAST (a PoseTimings with "
@@ -185,232 +181,72 @@ class SensorWizard:
             raise CalibrationError(
                 f"min_separation_deg: expected 0..90 degrees, got {min_separation_deg!r}"
             )
-        self.side, self.timings = side, timings
-        self.max_attempts, self.time_limit_s = int(max_attempts), float(time_limit_s)
+        super().__init__(side, timings, max_attempts, time_limit_s)
         self.min_separation_deg = float(min_separation_deg)
-        self.takes: list[Take] = []
         self.faces: list[PoseSegment] = []
         self.turns: list[PoseSegment] = []
         self.result: SensorResult | None = None
         self._ups: list[np.ndarray] = []  # unit gravity directions of the accepted faces (S)
-        self._attempts = 0
-        self._state = State.WAITING_MOVEMENT
-        self._redo_state = State.WAITING_MOVEMENT
-        self._t_first: float | None = None
-        self._t_state = 0.0
-        self._t_last = -np.inf
-        self._t_progress = -np.inf
-        self._recent: deque = deque()
-        self._take: list[tuple[float, np.ndarray, np.ndarray]] = []
-        self._n = 0
-        # frames since the last accepted face's last TURN_LEAD_S s (None before the first);
-        # _turn_cut: frames were dropped (longer than MAX_TURN_S)
-        self._turn_frames: deque | None = None
-        self._turn_cut = False
 
-    # ------------------------------------------------------------------ public
     @property
     def index(self) -> int:
         """The face being collected, 0-based (= the number of accepted faces)."""
         return len(self.faces)
 
+    # ------------------------------------------------------------------ the machine's hooks
     @property
-    def state(self) -> State:
-        return self._state
-
-    @property
-    def last_t(self) -> float:
-        """Stream time (s) of the last frame fed (-inf before any)."""
-        return self._t_last
-
-    @property
-    def finished(self) -> bool:
-        return self.result is not None
-
-    def feed(self, t: float, accel, gyro) -> list[Event]:
-        """One frame: ``t`` stream time (s, strictly increasing), ``accel`` (6, 3) m/s^2 and
-        ``gyro`` (6, 3) rad/s in each sensor frame (a NaN row: module missing); returns the
-        events it caused, in order."""
-        if self.result is not None:
-            return []
-        t = float(t)
-        if not t > self._t_last:
-            raise CalibrationError(f"t: timestamps must increase; {t!r} after {self._t_last!r}")
-        try:
-            a = np.asarray(accel, float).reshape(N_MODULES, 3)
-            g = np.asarray(gyro, float).reshape(N_MODULES, 3)
-        except (TypeError, ValueError) as e:
-            raise CalibrationError(
-                f"frame: accel and gyro must be ({N_MODULES}, 3) numbers (modules, xyz): {e}"
-            ) from None
-        self._t_last = t
-        out: list[Event] = []
-        if self._t_first is None:
-            self._t_first = t
-            out.append(
-                Event(
-                    "start",
-                    t,
-                    {"side": self.side, "faces": N_FACES, "time_limit_s": self.time_limit_s},
-                )
-            )
-            self._announce(t, out)
-        if t - self._t_first > self.time_limit_s:
-            self._fail(t, "timeout", f"the procedure took longer than {self.time_limit_s:g} s", out)
-            return out
-        self._n += 1
-        self._recent.append((t, a, g))
-        horizon = max(self.timings.still_s, 0.1)
-        while self._recent and self._recent[0][0] < t - horizon:
-            self._recent.popleft()
-        if self._turn_frames is not None:
-            self._turn_frames.append((t, a, g))
-            while self._turn_frames[0][0] < t - MAX_TURN_S:
-                self._turn_frames.popleft()
-                self._turn_cut = True
-        if self._state is State.COLLECTING:
-            self._collect(t, a, g, out)
-        elif self._n % CHECK_EVERY == 0:
-            self._wait(t, out)
-        return out
-
-    def abort(self, t: float, reason: str) -> None:
-        """End the procedure from outside (e.g. the glove went away): a failed result."""
-        if self.result is None:
-            self._fail(t, "failed", reason, [])
-
-    # ------------------------------------------------------------------ states
-    @property
-    def _name(self) -> str:
+    def pose_name(self) -> str:
         return f"face_{self.index + 1}"
 
-    def _announce(self, t: float, out: list[Event]) -> None:
-        self._attempts += 1
+    def _start_data(self) -> dict:
+        return {"side": self.side, "faces": N_FACES, "time_limit_s": self.time_limit_s}
+
+    def _pose_data(self) -> dict:
         k = self.index
         title, text, up = face_instruction(k % len(_face_ups()), self.side)
-        out.append(
-            Event(
-                "pose",
-                t,
-                {
-                    "index": k + 1,
-                    "count": N_FACES,
-                    "pose": self._name,
-                    "title": title,
-                    "instruction": text,
-                    "up": up,
-                    "attempt": self._attempts,
-                },
-            )
-        )
-        self._enter(self._redo_state if self._attempts > 1 else State.WAITING_MOVEMENT, t, out)
+        return {
+            "index": k + 1,
+            "count": N_FACES,
+            "pose": self.pose_name,
+            "title": title,
+            "instruction": text,
+            "up": up,
+        }
 
-    def _enter(self, state: State, t: float, out: list[Event]) -> None:
-        self._state, self._t_state = state, t
-        self._take = []
-        out.append(Event("state", t, {"pose": self._name, "state": state.value}))
-
-    def _wait(self, t: float, out: list[Event]) -> None:
-        if t - self._t_state > self.timings.pose_timeout_s:
-            what = (
-                "no movement"
-                if self._state is State.WAITING_MOVEMENT
-                else "the glove never held still"
-            )
-            self._fail(
-                t,
-                "timeout",
-                f"{self._name}: {what} within {self.timings.pose_timeout_s:g} s",
-                out,
-            )
-            return
-        if len(self._recent) < 4:
-            return
-        tt = np.array([r[0] for r in self._recent])
-        if tt[-1] - tt[0] < 0.8 * max(self.timings.still_s, 0.1):
-            return
-        a = np.array([r[1] for r in self._recent])
-        g = np.array([r[2] for r in self._recent])
-        if not (np.isfinite(a).all() and np.isfinite(g).all()):
-            return  # a module missing: wait for a whole window
-        if self._state is State.WAITING_MOVEMENT:
-            with np.errstate(all="ignore"):
-                rate = np.linalg.norm(g[tt >= tt[-1] - 0.1], axis=-1).mean(0)  # (6,) rad/s
-            if float(rate.max()) > MOVE_DPS * np.pi / 180.0:
-                self._enter(State.WAITING_STILL, t, out)
-        elif self._state is State.WAITING_STILL and frames_still(a, g, 1.0, range(N_MODULES)):
-            self._enter(State.COLLECTING, t, out)
-            self._t_progress = -np.inf
-
-    def _collect(self, t: float, a: np.ndarray, g: np.ndarray, out: list[Event]) -> None:
-        if not (np.isfinite(a).all() and np.isfinite(g).all()):
-            bad = [MODULE_NAMES[i] for i in range(N_MODULES)
-                   if not (np.isfinite(a[i]).all() and np.isfinite(g[i]).all())]  # fmt: skip
-            self._abort_take(
-                t, f"module {', '.join(bad)} stopped answering; check the glove", "module_missing",
-                out,
-            )  # fmt: skip
-            return
-        self._take.append((t, a, g))
-        t0 = self._take[0][0]
-        if len(self._take) % CHECK_EVERY == 0 and t - t0 >= 0.25:
-            recent = [r for r in self._take if r[0] >= t - 0.25]
-            ra = np.array([r[1] for r in recent])
-            rg = np.array([r[2] for r in recent])
-            moved = [i for i in range(N_MODULES) if not frames_still(ra, rg, 2.0, [i])]
-            if moved:
-                if 0 in moved:
-                    why = f"the glove moved while collecting {self._name}; hold it still"
-                else:
-                    names = ", ".join(MODULE_NAMES[i] for i in moved)
-                    why = (
-                        f"module {names} moved on the hand while collecting {self._name}; keep "
-                        f"the hand rigid, fingers straight and together"
-                    )
-                self._abort_take(t, why, "moved", out)
-                return
-        need = self.timings.collect_s["face"]
-        if t - self._t_progress >= PROGRESS_EVERY_S:
-            self._t_progress = t
-            frac = round(min(1.0, (t - t0) / need), 3)
-            out.append(Event("progress", t, {"pose": self._name, "fraction": frac}))
-        if t - t0 < need:
-            return
-        tt = np.array([r[0] for r in self._take])
-        try:
-            seg = PoseSegment(
-                self._name, tt, np.array([r[1] for r in self._take]),
-                np.array([r[2] for r in self._take]),
-            )  # fmt: skip
-            qs, up = self._gate(seg)
-        except CalibrationError as e:  # data no estimator can use (units, too short)
-            seg, up = None, None
-            qs = [Quality(f"{self._name}.take", False, {}, str(e))]
-        ok = all(q.passed for q in qs)
-        self.takes.append(
-            Take(self._name, self._attempts, float(tt[0]), float(tt[-1]), ok, tuple(qs), seg)
+    def _moved_reason(self, ra: np.ndarray, rg: np.ndarray) -> str | None:
+        moved = [i for i in range(N_MODULES) if not frames_still(ra, rg, 2.0, [i])]
+        if not moved:
+            return None
+        if 0 in moved:
+            return f"the glove moved while collecting {self.pose_name}; hold it still"
+        names = ", ".join(MODULE_NAMES[i] for i in moved)
+        return (
+            f"module {names} moved on the hand while collecting {self.pose_name}; keep "
+            f"the hand rigid, fingers straight and together"
         )
-        out.append(
-            Event(
-                "take",
-                t,
-                {
-                    "pose": self._name,
-                    "attempt": self._attempts,
-                    "accepted": ok,
-                    "t0": round(float(tt[0]), 4),
-                    "t1": round(float(tt[-1]), 4),
-                    "checks": checks_as_dicts(qs),
-                },
-            )
-        )
-        if not ok:
-            still_failed = any(q.name.endswith(".still") and not q.passed for q in qs)
-            back = State.WAITING_STILL if still_failed else State.WAITING_MOVEMENT
-            self._redo(t, "; ".join(q.reason for q in qs if not q.passed), back, out)
-            return
-        self._keep_turn(float(tt[0]), float(tt[-1]))
-        self._enter(State.DONE, t, out)
+
+    def _take_need_s(self) -> float:
+        return self.timings.collect_s["face"]
+
+    def _judge(self, tt: np.ndarray):
+        seg = PoseSegment(
+            self.pose_name, tt, np.array([r[1] for r in self._take]),
+            np.array([r[2] for r in self._take]),
+        )  # fmt: skip
+        qs, up = self._gate(seg)
+        return seg, qs, up
+
+    def _redo_from(self, qs: list[Quality]) -> State:
+        # not still: the person is in the orientation, only has to hold it; too close to an
+        # accepted face: turn to another one
+        still_failed = any(q.name.endswith(".still") and not q.passed for q in qs)
+        return State.WAITING_STILL if still_failed else State.WAITING_MOVEMENT
+
+    def _accept(self, t: float, seg: PoseSegment, t0: float, t1: float, up, out) -> None:
+        turn = self._cut_turn(t0, t1, f"turn_{len(self.faces)}", restart=True)
+        if turn is not None:
+            self.turns.append(turn)
+        self._enter(State.DONE, t, out)  # still named for the accepted face
         self.faces.append(seg)
         self._ups.append(up)
         self._next(t, out)
@@ -438,50 +274,8 @@ class SensorWizard:
             return [still, Quality(f"{seg.name}.separation", False, figs, reason)], up
         return [still, Quality(f"{seg.name}.separation", True, figs)], up
 
-    def _keep_turn(self, t0: float, t1: float) -> None:
-        """After an accepted face (take ``t0``..``t1`` s): the turn into it from the previous
-        face as ``turn_<k>``; then start the next turn's frames from this take's end."""
-        frames = self._turn_frames
-        if frames is not None and not self._turn_cut:
-            seg = segment_from_frames(f"turn_{len(self.faces)}", [f for f in frames if f[0] < t0])
-            if seg is not None:
-                self.turns.append(seg)
-        self._turn_cut = False
-        self._turn_frames = deque(f for f in self._take if f[0] >= t1 - TURN_LEAD_S)
-
-    def _abort_take(self, t: float, reason: str, why: str, out: list[Event]) -> None:
-        t0 = self._take[0][0] if self._take else t
-        q = Quality(f"{self._name}.take", False, {}, reason)
-        self.takes.append(Take(self._name, self._attempts, t0, t, False, (q,)))
-        out.append(
-            Event(
-                "take",
-                t,
-                {
-                    "pose": self._name,
-                    "attempt": self._attempts,
-                    "accepted": False,
-                    "t0": round(t0, 4),
-                    "t1": round(t, 4),
-                    "aborted": why,
-                    "checks": checks_as_dicts([q]),
-                },
-            )
-        )
-        self._redo(t, reason, State.WAITING_STILL, out)
-
-    def _redo(self, t: float, reason: str, back: State, out: list[Event]) -> None:
-        if self._attempts >= self.max_attempts:
-            self._fail(
-                t, "failed", f"{self._name} failed {self.max_attempts} times; last: {reason}", out
-            )
-            return
-        out.append(Event("redo", t, {"pose": self._name, "reason": reason}))
-        self._redo_state = back
-        self._announce(t, out)
-
+    # ------------------------------------------------------------------ the estimate
     def _next(self, t: float, out: list[Event]) -> None:
-        self._attempts = 0
         self._redo_state = State.WAITING_MOVEMENT
         if len(self.faces) < N_FACES:
             self._announce(t, out)
