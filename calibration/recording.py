@@ -11,11 +11,15 @@ DESIGN.md section 7):
   values the wizard was fed, float32), ``device_time_us`` the stream clock;
 * metadata ``oolglove.session`` (task "calibration", operator = the person, started_utc,
   oolglove_version, gloves), ``oolglove.calibration`` (key ``json``: :data:`SESSION_FORMAT`,
-  the side, the person, the measurements in metres, the wizard timing), written at the
-  start, and at the end ``oolglove.calibration.result`` (``json``: status, reason, the takes)
-  and, when a profile was written, ``oolglove.profile.{side}``.
+  the procedure: "person" for `oolglove calibrate`'s wizard, "sensors" for `oolglove
+  calibrate-sensors`; the side, the person, the measurements in metres, the timing, the
+  glove's serial number when it reported one), written at the start, and at the end
+  ``oolglove.calibration.result`` (``json``: status, reason, the takes) and, when a profile
+  was written, ``oolglove.profile.{side}``.
 
-The wizard sees ``t = device_time_us * 1e-6`` and the float32 values of the imu channel both
+Sessions of either procedure are written and read here; re-running one with the other
+procedure's command is an error naming the right one. The wizard sees
+``t = device_time_us * 1e-6`` and the float32 values of the imu channel both
 live and from the file, so re-running it on a file reproduces the live result exactly.
 """
 
@@ -33,6 +37,8 @@ import numpy as np
 from calibration.session import CalibrationError, HandMeasurements
 
 SESSION_FORMAT = "oolglove.calibration_session"
+#: The procedures a session can record: a person's calibration, a glove's sensor calibration.
+PROCEDURES = ("person", "sensors")
 SESSION_VERSION = 1
 CALIBRATION_METADATA = "oolglove.calibration"
 RESULT_METADATA = "oolglove.calibration.result"
@@ -41,12 +47,15 @@ RESULT_METADATA = "oolglove.calibration.result"
 @dataclass(frozen=True)
 class SessionInfo:
     """The ``oolglove.calibration`` metadata: side, person, measurements (or None),
-    timing name ("normal"/"fast")."""
+    timing name ("normal"/"fast"), ``procedure`` (:data:`PROCEDURES`; a file without one is
+    a person's), the glove's ``glove_serial`` (DeviceInfo serial number; None: unknown)."""
 
     side: str
     person: str
     measurements: HandMeasurements | None
     timing: str = "normal"
+    procedure: str = "person"
+    glove_serial: int | None = None
 
     def to_json(self) -> str:
         m = self.measurements
@@ -54,9 +63,11 @@ class SessionInfo:
             {
                 "format": SESSION_FORMAT,
                 "version": SESSION_VERSION,
+                "procedure": self.procedure,
                 "side": self.side,
                 "person": self.person,
                 "timing": self.timing,
+                "glove_serial": self.glove_serial,
                 "measurements_m": None
                 if m is None
                 else {
@@ -99,7 +110,15 @@ class SessionInfo:
         timing = d.get("timing", "normal")
         if timing not in ("normal", "fast"):
             raise CalibrationError(f"{where}: timing {timing!r} is not 'normal' or 'fast'")
-        return cls(side, str(d.get("person", "")), meas, timing)
+        procedure = d.get("procedure", "person")
+        if procedure not in PROCEDURES:
+            raise CalibrationError(
+                f"{where}: procedure {procedure!r} is not one of {', '.join(PROCEDURES)}"
+            )
+        serial = d.get("glove_serial")
+        if serial is not None and (isinstance(serial, bool) or not isinstance(serial, int)):
+            raise CalibrationError(f"{where}: glove_serial {serial!r} is not an integer")
+        return cls(side, str(d.get("person", "")), meas, timing, procedure, serial)
 
 
 def _link_kind(url: str) -> str:

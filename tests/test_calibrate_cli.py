@@ -26,6 +26,7 @@ from hypothesis import strategies as st
 from calibration import CalibrationError
 from calibration.recording import read_session
 from oolglove.cli.main import main
+from oolglove.emulator.core import DeviceConfig
 from oolglove.profile import CalibrationProfile
 from tests.processes import finish
 
@@ -112,7 +113,10 @@ def test_the_wizard_runs_end_to_end_under_a_pty(pty_run):
     report = (folder / "ada-right.report.txt").read_text()
     assert "takes:" in report and "redo" in report and "accepted" in report
     assert not (folder / "ada-right.report.png").exists()  # --no-png (drawn by --from below)
-    assert len(list(folder.glob("ada-right.session-*.mcap"))) == 1
+    (rec,) = folder.glob("ada-right.session-*.mcap")
+    info = read_session(rec)[0]
+    assert (info.procedure, info.person) == ("person", "ada")
+    assert info.glove_serial == DeviceConfig().serial_number  # for --from ... --sensors
     assert not [p for p in folder.iterdir() if ".tmp" in p.name or p.name.startswith(".")]
     assert pty_run["wall"] < 40  # the --fast flow (the real one is about 35 s of poses)
 
@@ -172,8 +176,6 @@ def test_a_sensor_calibration_is_kept_and_a_bad_one_refused(pty_run, capsys):
 def test_a_sensor_calibration_of_another_glove_is_refused(tmp_path, capsys, monkeypatch):
     from dataclasses import replace
 
-    from oolglove.emulator.core import DeviceConfig
-
     monkeypatch.setenv("OOLGLOVE_PROFILE_DIR", str(tmp_path))
     profile = CalibrationProfile.default("right")
     other = tmp_path / "other.sensors.json"
@@ -209,6 +211,21 @@ def test_ctrl_c_leaves_no_partial_profile(tmp_path):
     assert len(names) == 1 and names[0].endswith(".mcap"), names  # only the recording
     info, frames = read_session(folder / names[0])  # kept, readable, re-runnable
     assert info.person == "bo" and sum(1 for _ in frames) > 100
+
+
+def test_a_glove_that_reboots_fails_clearly_and_keeps_the_recording(tmp_path, capsys):
+    # the device clock begins again at the reboot: the wizard needs rising times
+    code, text = _run(["calibrate", "sim://right?motion=autopilot&clock_jump=3",
+                       "--non-interactive", "--hand-length", "190", "--hand-breadth", "85",
+                       "--dir", str(tmp_path), "--person", "cy"], capsys)  # fmt: skip
+    assert code == 1 and "Traceback" not in text, text
+    assert "the glove's clock went back 3.0 s (did it restart?)" in text
+    (rec,) = tmp_path.glob("cy-right.session-*.mcap")
+    assert not list(tmp_path.glob("*.json"))
+    # re-run from the recording: the same reason, never a crash
+    code, again = _run(["calibrate", "--non-interactive", "--from", str(rec), "--out",
+                        str(tmp_path / "p.json")], capsys)  # fmt: skip
+    assert code == 1 and "clock went back 3.0 s" in again and not (tmp_path / "p.json").exists()
 
 
 def _run(argv, capsys):

@@ -2,8 +2,9 @@
 pseudo-terminal (pexpect reads the screen) against ``oolglove emulate --autopilot
 --autopilot-procedure sensors --fast`` on a pty serial link (redone faces: see
 tests/test_calibration_sensorcal.py); the written file is a valid profile with the glove's
-matrices; ``--jsonl`` events parse and Ctrl-C leaves no file; bad arguments get a clear
-error and exit 2."""
+matrices; the session is recorded and ``--from`` re-runs it to the same file; ``--jsonl``
+events parse and Ctrl-C leaves no calibration, only the recording; a truncated recording, a
+person's session and a glove that reboots fail clearly; bad arguments exit 2."""
 
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ import numpy as np
 import pexpect
 import pytest
 
+from calibration.recording import SessionInfo, SessionWriter, read_session
 from oolglove.cli.main import main
 from oolglove.emulator.core import DeviceConfig
 from oolglove.profile import CalibrationProfile
@@ -56,9 +58,12 @@ def emulator(tmp: Path, seed: int, faults: str | None = None):
             proc.wait()
 
 
-def test_the_procedure_runs_end_to_end_under_a_pty(tmp_path):
-    out = tmp_path / "cal" / "glove.sensors.json"
-    with emulator(tmp_path, 5) as (link, truth):
+@pytest.fixture(scope="module")
+def pty_run(tmp_path_factory):
+    """One whole procedure under a pty against the sensor autopilot."""
+    tmp = tmp_path_factory.mktemp("sensors")
+    out = tmp / "cal" / "glove.sensors.json"
+    with emulator(tmp, 5) as (link, truth):
         t0 = time.monotonic()
         child = pexpect.spawn(
             CLI[0], [*CLI[1:], "calibrate-sensors", f"serial://{link}", "--out", str(out),
@@ -78,25 +83,92 @@ def test_the_procedure_runs_end_to_end_under_a_pty(tmp_path):
         child.expect(pexpect.EOF)
         child.close()
         wall = time.monotonic() - t0
-    assert child.exitstatus == 0, screen.getvalue()[-2000:]
-    assert Path(written) == out
+    return {"child": child, "screen": screen.getvalue(), "out": out, "written": Path(written),
+            "truth": truth, "wall": wall, "tmp": tmp}  # fmt: skip
+
+
+def test_the_procedure_runs_end_to_end_under_a_pty(pty_run):
+    child, out = pty_run["child"], pty_run["out"]
+    assert child.exitstatus == 0, pty_run["screen"][-2000:]
+    assert pty_run["written"] == out
     profile = CalibrationProfile.load(out)
-    true = CalibrationProfile.load(truth)
+    true = CalibrationProfile.load(pty_run["truth"])
     for est, t in zip(profile.imus, true.imus, strict=True):
         ma = np.array(t.accel_matrix)
         np.testing.assert_allclose(est.accel_matrix, 0.5 * (ma + ma.T), atol=1e-3)
         np.testing.assert_allclose(est.gyro_matrix, t.gyro_matrix, atol=0.02)  # frame: R
     assert profile.quality["sensor_calibration.faces"] == 12
     assert profile.quality["glove_serial"] == DeviceConfig().serial_number  # whose sensors
-    report = (tmp_path / "cal" / "glove.sensors.report.txt").read_text()
+    report = (out.parent / "glove.sensors.report.txt").read_text()
     assert "PASS" in report and "face_12 attempt 1" in report and "accepted" in report
     assert "gyro  M" in report and "--sensors" in report
-    assert sorted(p.name for p in out.parent.iterdir()) == [
-        "glove.sensors.json", "glove.sensors.report.txt"]  # fmt: skip
-    assert wall < 45  # the fast procedure streams ~30 s
+    names = sorted(p.name for p in out.parent.iterdir())
+    assert names[:2] == ["glove.sensors.json", "glove.sensors.report.txt"] and len(names) == 3
+    assert names[2].startswith("glove.sensors.session-") and names[2].endswith(".mcap")
+    assert pty_run["wall"] < 45  # the fast procedure streams ~30 s
 
 
-def test_ctrl_c_leaves_no_file_and_jsonl_parses(tmp_path):
+def test_the_recorded_session_re_runs_to_the_same_calibration(pty_run, capsys):
+    (rec,) = pty_run["out"].parent.glob("glove.sensors.session-*.mcap")
+    info, frames = read_session(rec)
+    assert (info.procedure, info.side, info.timing) == ("sensors", "right", "fast")
+    assert info.glove_serial == DeviceConfig().serial_number and sum(1 for _ in frames) > 4000
+    again = pty_run["tmp"] / "again.json"
+    code = main(["calibrate-sensors", "--from", str(rec), "--out", str(again), "--jsonl"])
+    events = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert code == 0 and [e["event"] for e in events][-2:] == ["finished", "saved"]
+    assert "recording" not in events[-1]  # a re-run records nothing new
+    live, rerun = json.loads(pty_run["out"].read_text()), json.loads(again.read_text())
+    live.pop("created")
+    rerun.pop("created")
+    assert rerun == live  # the serial number too: it came from the recording
+    assert (pty_run["tmp"] / "again.report.txt").read_text().startswith(
+        "oolglove sensor calibration: PASS")  # fmt: skip
+
+
+def test_a_truncated_recording_fails_clearly_and_writes_nothing(pty_run, tmp_path, capsys):
+    (rec,) = pty_run["out"].parent.glob("glove.sensors.session-*.mcap")
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(rec.read_bytes()[: rec.stat().st_size // 2])
+    code = main(["calibrate-sensors", "--from", str(cut), "--out", str(tmp_path / "s.json")])
+    cap = capsys.readouterr()
+    assert code == 1 and "ended before the sensor calibration was complete" in cap.out + cap.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.mcap"]
+
+
+def _empty_session(path: Path, procedure: str) -> Path:
+    SessionWriter(path, SessionInfo("right", "ada", None, "fast", procedure)).close("ok")
+    return path
+
+
+def test_a_session_of_the_other_procedure_names_the_right_command(tmp_path, capsys):
+    person = _empty_session(tmp_path / "ada-right.session-x.mcap", "person")
+    code = main(["calibrate-sensors", "--from", str(person), "--out", str(tmp_path / "s.json")])
+    text = "".join(capsys.readouterr())
+    assert code == 2 and "a person's calibration session" in text
+    assert f"oolglove calibrate --non-interactive --from {person}" in text
+    sensors = _empty_session(tmp_path / "glove.sensors.session-x.mcap", "sensors")
+    code = main(["calibrate", "--non-interactive", "--from", str(sensors), "--out",
+                 str(tmp_path / "p.json")])  # fmt: skip
+    text = "".join(capsys.readouterr())
+    assert code == 2 and "sensor calibration" in text
+    assert f"oolglove calibrate-sensors --from {sensors} --out PATH" in text
+    assert sorted(p.name for p in tmp_path.iterdir()) == [person.name, sensors.name]
+
+
+def test_a_glove_that_reboots_fails_clearly_and_keeps_the_recording(tmp_path, capsys):
+    out = tmp_path / "s.json"
+    url = "sim://right?motion=autopilot&procedure=sensors&clock_jump=3"
+    code = main(["calibrate-sensors", url, "--out", str(out), "--jsonl"])
+    events = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert code == 1 and events[-1]["event"] == "error", events[-3:]
+    assert "clock went back 3.0 s (did it restart?)" in events[-1]["message"]
+    assert not out.exists()
+    (rec,) = tmp_path.glob("s.session-*.mcap")
+    assert sum(1 for _ in read_session(rec)[1]) > 500  # the samples on both sides of it
+
+
+def test_ctrl_c_leaves_no_calibration_and_jsonl_parses(tmp_path):
     out = tmp_path / "s.json"
     with emulator(tmp_path, 6) as (link, _):
         proc = subprocess.Popen(
@@ -116,13 +188,20 @@ def test_ctrl_c_leaves_no_file_and_jsonl_parses(tmp_path):
     kinds = [e["event"] for e in events]
     assert kinds[:3] == ["connected", "start", "pose"] and kinds[-1] == "interrupted"
     assert "state" in kinds and "Traceback" not in err
-    assert list(tmp_path.glob("s*")) == []
+    (rec,) = tmp_path.glob("s*")  # no calibration, only the session recording
+    assert rec.name.startswith("s.session-") and events[-1]["recording"] == str(rec)
+    info, frames = read_session(rec)  # kept, readable, re-runnable
+    assert info.procedure == "sensors" and sum(1 for _ in frames) > 100
 
 
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
         (["calibrate-sensors", "--out", "x.json"], "give the glove's URL"),
+        (["calibrate-sensors", "sim://right", "--from", "x.mcap", "--out", "x.json"],
+         "not both"),
+        (["calibrate-sensors", "--from", "x.mcap", "--out", "x.json"],
+         "--from x.mcap: no such file"),
         (["calibrate-sensors", "sim://right"], "give --out PATH"),
         (["calibrate-sensors", "sim://right", "--out", "."], "is a folder"),
         (["calibrate-sensors", "sim://right", "--out", "f.json/x.json"], "is not a folder"),

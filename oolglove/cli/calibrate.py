@@ -14,17 +14,26 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
-import signal
 import sys
-import time
 from pathlib import Path
 
+from oolglove.cli._calibration_cli import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_TIMEOUT,
+    EXIT_USAGE,
+    Formatter,
+    JsonFace,
+    UsageError,
+    glove_side,
+    replay,
+    session_path,
+    signals_held,
+    stream_recorded,
+)
 from oolglove.cli._wizard_face import RichWizardFace
-
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
-NO_SAMPLES_S = 5.0
 
 EPILOG = """\
 examples:
@@ -46,13 +55,6 @@ exit status:
   3    timed out (no movement or stillness within the pose timeout, or over 120 s)
   130  interrupted (Ctrl-C, SIGTERM): no profile written, the session recording is kept
 """
-
-
-class _Formatter(argparse.HelpFormatter):
-    def _fill_text(self, text: str, width: int, indent: str) -> str:
-        if "\n" in text:
-            return "".join(indent + line for line in text.splitlines(keepends=True))
-        return super()._fill_text(text, width, indent)
 
 
 def _mm(text: str) -> float:
@@ -81,7 +83,7 @@ def add_parser(sub) -> None:
         "where poor; writes the person's profile, a "
         "report and the recorded session.",
         epilog=EPILOG,
-        formatter_class=_Formatter,
+        formatter_class=Formatter,
     )
     p.add_argument("url", nargs="?", help="the glove: serial://PATH, slcan://PATH, sim://...")
     p.add_argument("--person", help="whose profile (default: the login name)")
@@ -145,31 +147,6 @@ def add_parser(sub) -> None:
 
 
 # ---------------------------------------------------------------------------------- faces
-class _JsonFace:
-    """--jsonl: every wizard event and the CLI's own (connected, saved, error,
-    interrupted) as one JSON object per line on stdout."""
-
-    def __init__(self, out) -> None:
-        self.out = out
-
-    def emit(self, d: dict) -> None:
-        self.out.write(json.dumps(d, allow_nan=False, default=str) + "\n")
-        self.out.flush()
-
-    def events(self, events) -> None:
-        for e in events:
-            self.emit(e.as_dict())
-
-    def info(self, text: str) -> None:
-        pass
-
-    def error(self, text: str, code: int) -> None:
-        self.emit({"event": "error", "message": text, "exit": code})
-
-    def close(self) -> None:
-        pass
-
-
 class _RichFace(RichWizardFace):
     """The terminal view (rich): a panel per pose with its drawing, a line per state, a
     progress bar (`oolglove.cli._wizard_face`)."""
@@ -214,17 +191,13 @@ class _RichFace(RichWizardFace):
 
 
 # ---------------------------------------------------------------------------------- run
-class _Usage(Exception):
-    pass
-
-
 def _measurements(args, face, interactive: bool):
     from calibration import CalibrationError, HandMeasurements, estimate_geometry
 
     length, breadth = args.hand_length, args.hand_breadth
     palm = getattr(args, "palm_length", None)
     if (length is None) != (breadth is None):
-        raise _Usage("give both --hand-length and --hand-breadth, or neither")
+        raise UsageError("give both --hand-length and --hand-breadth, or neither")
     if length is None and interactive:
         length = _ask(
             face, "Hand length, mm (wrist crease to the tip of the middle finger; Enter to skip)"
@@ -242,7 +215,7 @@ def _measurements(args, face, interactive: bool):
     if length is None:
         if args.finger_length or palm is not None:
             what = "--finger-length" if args.finger_length else "--palm-length"
-            raise _Usage(f"{what} needs --hand-length and --hand-breadth")
+            raise UsageError(f"{what} needs --hand-length and --hand-breadth")
         return None
     from calibration.geometry import BREADTH_RANGE, FINGER_RANGE, LENGTH_RANGE, PALM_RANGE
 
@@ -252,7 +225,7 @@ def _measurements(args, face, interactive: bool):
         named.append(("--palm-length", palm, PALM_RANGE))
     for name, v, (lo, hi) in named:
         if not lo * 1e3 <= v <= hi * 1e3:
-            raise _Usage(f"{name} {v:g} mm is outside {lo * 1e3:g}..{hi * 1e3:g} mm")
+            raise UsageError(f"{name} {v:g} mm is outside {lo * 1e3:g}..{hi * 1e3:g} mm")
     m = HandMeasurements(
         length / 1e3,
         breadth / 1e3,
@@ -262,9 +235,9 @@ def _measurements(args, face, interactive: bool):
     try:
         q = estimate_geometry(m).quality
     except CalibrationError as e:
-        raise _Usage(f"measurements: {e}") from None
+        raise UsageError(f"measurements: {e}") from None
     if not q.passed:
-        raise _Usage(f"measurements: {q.reason}")
+        raise UsageError(f"measurements: {q.reason}")
     return m
 
 
@@ -293,10 +266,10 @@ def _person(args) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    face = _JsonFace(sys.stdout) if args.jsonl else _RichFace()
+    face = JsonFace(sys.stdout) if args.jsonl else _RichFace()
     try:
         return _run(args, face)
-    except _Usage as e:
+    except UsageError as e:
         face.error(str(e), EXIT_USAGE)
         return EXIT_USAGE
     finally:
@@ -309,18 +282,18 @@ def _run(args, face) -> int:
     from oolglove.profile_store import ProfileStore
 
     if args.source is not None and args.url is not None:
-        raise _Usage("give a glove URL or --from RECORDING, not both")
+        raise UsageError("give a glove URL or --from RECORDING, not both")
     if args.source is None and args.url is None:
-        raise _Usage("give the glove's URL (e.g. serial:///dev/ttyACM0), or --from RECORDING")
+        raise UsageError("give the glove's URL (e.g. serial:///dev/ttyACM0), or --from RECORDING")
     if args.source is not None and not args.non_interactive:
-        raise _Usage("--from re-estimates a recorded session: add --non-interactive")
+        raise UsageError("--from re-estimates a recorded session: add --non-interactive")
     try:
         person = _person(args)
         store = ProfileStore(args.dir)
     except ProfileError as e:
-        raise _Usage(str(e)) from None
+        raise UsageError(str(e)) from None
     if store.dir.exists() and not store.dir.is_dir():
-        raise _Usage(f"--dir {store.dir}: not a folder")
+        raise UsageError(f"--dir {store.dir}: not a folder")
     args.sensor_profile = _sensor_calibration(args.sensors)
     if args.source is not None:
         return _from_recording(args, face, person, store)
@@ -338,13 +311,13 @@ def _sensor_calibration(path: str | None):
     if path is None:
         return None
     if not Path(path).is_file():
-        raise _Usage(f"--sensors {path}: no such file")
+        raise UsageError(f"--sensors {path}: no such file")
     try:
         sensors = CalibrationProfile.load(path)
     except (ProfileError, OSError, ValueError) as e:
-        raise _Usage(f"--sensors {path}: {e}") from None
+        raise UsageError(f"--sensors {path}: {e}") from None
     if all(m.accel_matrix is None and m.gyro_matrix is None for m in sensors.imus):
-        raise _Usage(f"--sensors {path}: no sensitivity matrices in it; a sensor calibration "
+        raise UsageError(f"--sensors {path}: no sensitivity matrices in it; a sensor calibration "
                      f"is what `oolglove calibrate-sensors` writes")  # fmt: skip
     return sensors
 
@@ -358,11 +331,11 @@ def _check_sensor_side(args, side: str, serial: int | None = None) -> None:
     if sensors is None:
         return
     if sensors.side != side:
-        raise _Usage(f"--sensors {args.sensors}: a {sensors.side} glove's calibration, "
+        raise UsageError(f"--sensors {args.sensors}: a {sensors.side} glove's calibration, "
                      f"this is the {side} glove")  # fmt: skip
     theirs = (sensors.quality or {}).get(GLOVE_SERIAL_FIELD)
     if serial is not None and theirs is not None and int(theirs) != int(serial):
-        raise _Usage(f"--sensors {args.sensors}: the calibration of glove {int(theirs)}, this "
+        raise UsageError(f"--sensors {args.sensors}: the calibration of glove {int(theirs)}, this "
                      f"is glove {int(serial)}; calibrate this glove's sensors first "
                      f"(oolglove calibrate-sensors)")  # fmt: skip
 
@@ -375,26 +348,27 @@ def _from_recording(args, face, person, store) -> int:
 
     src = Path(args.source)
     if not src.is_file():
-        raise _Usage(f"--from {src}: no such file")
+        raise UsageError(f"--from {src}: no such file")
     try:
         info, frames = read_session(src)
+        if info.procedure != "person":
+            raise UsageError(
+                f"--from {src}: a recording of the glove's sensor calibration; re-run it with "
+                f"oolglove calibrate-sensors --from {src} --out PATH"
+            )
         meas = _measurements(args, face, False) if args.hand_length else info.measurements
         side = args.side or info.side
         if side != info.side:
-            raise _Usage(f"--side {side}: the recording is of the {info.side} hand")
-        _check_sensor_side(args, side)
+            raise UsageError(f"--side {side}: the recording is of the {info.side} hand")
+        _check_sensor_side(args, side, info.glove_serial)
         wizard = Wizard(side, meas, TIMINGS[info.timing], subject=person,
                         sensors=args.sensor_profile)  # fmt: skip
-        for t, a, g in frames:
-            face.events(wizard.feed(t, a, g))
-            if wizard.finished:
-                break
+        t = replay(wizard, frames, face)
     except (CalibrationError, ValueError) as e:
         face.error(str(e), EXIT_FAILED)
         return EXIT_FAILED
     if wizard.result is None:
         wizard.abort(t, "the recording ended before the calibration was complete")
-        face.events([])
         face.error(f"{src}: the recording ended before the calibration was complete", EXIT_FAILED)
         return EXIT_FAILED
     return _finish(args, face, person, store, wizard.result, None)
@@ -403,7 +377,6 @@ def _from_recording(args, face, person, store) -> int:
 def _live(args, face, person, store, meas, timing_name, timings) -> int:
     from calibration.recording import SessionInfo, SessionWriter
     from calibration.wizard import Wizard
-    from firmware_protocol import ImuSample
     from oolglove.transport import TransportError, open_transport
 
     writer = None
@@ -412,28 +385,17 @@ def _live(args, face, person, store, meas, timing_name, timings) -> int:
         with open_transport(args.url) as glove:
             glove.start_stream()
             info = glove.device_info or glove.request_info()
-            side = args.side or ("left" if info is not None and info.side == 0 else "right")
-            if (
-                args.side
-                and info is not None
-                and args.side != ("left" if info.side == 0 else "right")
-            ):
-                face.error(
-                    f"--side {args.side}: the glove says it is a "
-                    f"{'left' if info.side == 0 else 'right'} glove",
-                    EXIT_USAGE,
-                )
-                return EXIT_USAGE
-            _check_sensor_side(args, side, getattr(info, "serial_number", None))
+            side = glove_side(args.side, info)
+            serial = getattr(info, "serial_number", None)
+            _check_sensor_side(args, side, serial)
             store.dir.mkdir(parents=True, exist_ok=True)
-            stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-            rec_path = store.dir / f"{person}-{side}.session-{stamp}.mcap"
-            k = 1
-            while rec_path.exists():
-                k += 1
-                rec_path = store.dir / f"{person}-{side}.session-{stamp}-{k}.mcap"
-            writer = SessionWriter(rec_path, SessionInfo(side, person, meas, timing_name), args.url)
-            if isinstance(face, _JsonFace):
+            rec_path = session_path(store.dir, f"{person}-{side}")
+            writer = SessionWriter(
+                rec_path,
+                SessionInfo(side, person, meas, timing_name, "person", serial),
+                args.url,
+            )
+            if isinstance(face, JsonFace):
                 face.emit(
                     {
                         "event": "connected",
@@ -446,29 +408,7 @@ def _live(args, face, person, store, meas, timing_name, timings) -> int:
             else:
                 face.info(f"glove {args.url}: {side}; recording the session to {rec_path}")
             wizard = Wizard(side, meas, timings, subject=person, sensors=args.sensor_profile)
-            last = time.monotonic()
-            while not wizard.finished:
-                r = glove.recv(timeout_s=0.5)
-                now = time.monotonic()
-                if r is None:
-                    if now - last > NO_SAMPLES_S:
-                        wizard.abort(
-                            wizard.last_t,
-                            f"no samples from the glove for "
-                            f"{NO_SAMPLES_S:g} s ({glove.last_error or 'no error'})",
-                        )
-                        face.events([])
-                        break
-                    continue
-                if isinstance(r.message, ImuSample):
-                    last = now
-                    fed = writer.add(
-                        r, r.message.accel_mps2(glove.ranges), r.message.gyro_rps(glove.ranges)
-                    )
-                    if fed is not None:
-                        face.events(wizard.feed(*fed))
-                else:
-                    writer.add(r)
+            stream_recorded(glove, wizard, writer, face)
             with contextlib.suppress(TransportError, OSError):
                 glove.stop_stream()
     except KeyboardInterrupt:
@@ -478,7 +418,7 @@ def _live(args, face, person, store, meas, timing_name, timings) -> int:
         msg = "interrupted: no profile written" + (
             f"; the session recording is kept: {writer.path}" if writer else ""
         )
-        if isinstance(face, _JsonFace):
+        if isinstance(face, JsonFace):
             face.emit({"event": "interrupted", "recording": str(writer.path) if writer else None})
         else:
             face.info(msg)
@@ -488,22 +428,7 @@ def _live(args, face, person, store, meas, timing_name, timings) -> int:
             writer.close("failed", str(e), wizard.takes if wizard else ())
         face.error(str(e), EXIT_FAILED)
         return EXIT_FAILED
-    result = wizard.result
-    return _finish(args, face, person, store, result, writer)
-
-
-@contextlib.contextmanager
-def _signals_held():
-    """SIGINT and SIGTERM wait while the files are written (a second or so), so a profile
-    is either written whole with its report or not at all."""
-    got = []
-    handler = lambda signum, frame: got.append(signum)  # noqa: E731
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield got
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+    return _finish(args, face, person, store, wizard.result, writer)
 
 
 def _finish(args, face, person, store, result, writer) -> int:
@@ -520,7 +445,7 @@ def _finish(args, face, person, store, result, writer) -> int:
             code,
         )
         return code
-    with _signals_held() as got:
+    with signals_held() as got:
         side = result.profile.side
         profile_path = Path(args.out) if args.out else store.path_for(person, side)
         base = profile_path.with_suffix("")
@@ -544,7 +469,7 @@ def _finish(args, face, person, store, result, writer) -> int:
         finally:
             if writer is not None:
                 writer.close(result.status, "", result.takes, result.profile.to_json())
-    if isinstance(face, _JsonFace):
+    if isinstance(face, JsonFace):
         face.emit({"event": "saved", **files})
     else:
         face.info("profile written: " + files["profile"])

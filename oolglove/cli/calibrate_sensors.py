@@ -8,7 +8,10 @@ result is a profile JSON holding the glove's full accelerometer and gyroscope se
 matrices and biases (default geometry and mounts: it belongs to the glove, not to a person),
 written atomically (Ctrl-C or SIGTERM leave no partial file) with a short text report
 beside it (``PATH`` without its suffix + ``.report.txt``). Every person's calibration of
-that glove then uses it (``estimate_profile(..., sensors=PROFILE)``).
+that glove then uses it (``estimate_profile(..., sensors=PROFILE)``). Every live session is
+recorded beside the file (``PATH`` without its suffix + ``.session-<UTC>.mcap``,
+`calibration.recording`, also when it fails or is interrupted), and ``--from RECORDING``
+re-runs the procedure on one, to the same result.
 """
 
 from __future__ import annotations
@@ -16,22 +19,24 @@ from __future__ import annotations
 import argparse
 import contextlib
 import sys
-import time
 from pathlib import Path
 
-from oolglove.cli._wizard_face import RichWizardFace
-from oolglove.cli.calibrate import (
+from oolglove.cli._calibration_cli import (
     EXIT_FAILED,
     EXIT_INTERRUPTED,
     EXIT_OK,
     EXIT_TIMEOUT,
     EXIT_USAGE,
-    NO_SAMPLES_S,
-    _Formatter,
-    _JsonFace,
-    _signals_held,
-    _Usage,
+    Formatter,
+    JsonFace,
+    UsageError,
+    glove_side,
+    replay,
+    session_path,
+    signals_held,
+    stream_recorded,
 )
+from oolglove.cli._wizard_face import RichWizardFace
 
 EPILOG = """\
 what to do: hold the glove still in twelve orientations, one after the other (on the hand,
@@ -42,18 +47,21 @@ orientation not held yet is accepted. About a minute.
 examples:
   oolglove calibrate-sensors serial:///dev/ttyACM0 --out glove-7.sensors.json
   oolglove calibrate-sensors serial://PATH --out /tmp/s.json --jsonl
+  oolglove calibrate-sensors --from glove-7.sensors.session-....mcap --out /tmp/s.json
 
-files:
+files (PATH without its suffix: BASE):
   PATH                          the sensor calibration (a profile JSON; replaced atomically)
-  PATH without suffix + .report.txt   the report: every check and the matrices
+  BASE.report.txt               the report: every check and the matrices
+  BASE.session-<UTC>.mcap       the recorded session (also when it failed or was interrupted)
 
 exit status:
   0    sensor calibration written
   1    calibration failed (a face failed too often, a check failed), the glove or a file
-       failed (no samples, cannot write)
-  2    usage error (bad arguments, --side not the glove's)
+       failed (no samples, cannot write, an unreadable or incomplete recording)
+  2    usage error (bad arguments, --side not the glove's, a missing --from file or a
+       person's calibration session)
   3    timed out (no movement or stillness within the face timeout, or over 180 s)
-  130  interrupted (Ctrl-C, SIGTERM): nothing written
+  130  interrupted (Ctrl-C, SIGTERM): no calibration written, the session recording is kept
 """
 
 
@@ -66,10 +74,17 @@ def add_parser(sub) -> None:
         "biases (a profile JSON) and a report. Do it once per glove; every person's "
         "calibration then uses the file.",
         epilog=EPILOG,
-        formatter_class=_Formatter,
+        formatter_class=Formatter,
     )
     p.add_argument("url", nargs="?", help="the glove: serial://PATH, slcan://PATH, sim://...")
     p.add_argument("--out", metavar="PATH", help="where to write the sensor calibration (JSON)")
+    p.add_argument(
+        "--from",
+        dest="source",
+        metavar="RECORDING",
+        help="re-run the procedure on a recorded session (BASE.session-<UTC>.mcap) instead of "
+        "a glove",
+    )
     p.add_argument("--side", choices=("right", "left"), help="default: the side the glove reports")
     p.add_argument(
         "--jsonl",
@@ -94,7 +109,8 @@ class _RichFace(RichWizardFace):
     def start_line(self, d: dict) -> str:
         return (f"Sensor calibration of the {d['side']} glove: {d['faces']} still faces, "
                 f"about a minute (at most {d['time_limit_s']:g} s). Hold the hand rigid, "
-                f"fingers straight and together. Ctrl-C stops; nothing is written.")  # fmt: skip
+                f"fingers straight and together. Ctrl-C stops; no calibration is "
+                f"written.")  # fmt: skip
 
     def pose_panel(self, d: dict):
         from rich.panel import Panel
@@ -109,10 +125,10 @@ class _RichFace(RichWizardFace):
 
 
 def run(args: argparse.Namespace) -> int:
-    face = _JsonFace(sys.stdout) if args.jsonl else _RichFace()
+    face = JsonFace(sys.stdout) if args.jsonl else _RichFace()
     try:
         return _run(args, face)
-    except _Usage as e:
+    except UsageError as e:
         face.error(str(e), EXIT_USAGE)
         return EXIT_USAGE
     finally:
@@ -122,74 +138,94 @@ def run(args: argparse.Namespace) -> int:
 def _run(args, face) -> int:
     from calibration.sensorcal import TIMINGS
 
-    if args.url is None:
-        raise _Usage("give the glove's URL (e.g. serial:///dev/ttyACM0)")
+    if args.url is not None and args.source is not None:
+        raise UsageError("give a glove URL or --from RECORDING, not both")
+    if args.url is None and args.source is None:
+        raise UsageError("give the glove's URL (e.g. serial:///dev/ttyACM0), or --from RECORDING")
     if not args.out:
-        raise _Usage("give --out PATH: where to write the sensor calibration")
+        raise UsageError("give --out PATH: where to write the sensor calibration")
     out = Path(args.out)
     if out.is_dir():
-        raise _Usage(f"--out {out}: is a folder; give a file name (e.g. glove.sensors.json)")
+        raise UsageError(f"--out {out}: is a folder; give a file name (e.g. glove.sensors.json)")
     if out.parent.exists() and not out.parent.is_dir():
-        raise _Usage(f"--out {out}: {out.parent} is not a folder")
-    return _live(args, face, out, TIMINGS["fast" if args.fast else "normal"])
+        raise UsageError(f"--out {out}: {out.parent} is not a folder")
+    if args.source is not None:
+        return _from_recording(args, face, out)
+    timing = "fast" if args.fast else "normal"
+    return _live(args, face, out, timing, TIMINGS[timing])
 
 
-def _live(args, face, out: Path, timings) -> int:
+def _from_recording(args, face, out: Path) -> int:
+    from calibration import CalibrationError
+    from calibration.recording import read_session
+    from calibration.sensorcal import TIMINGS, SensorWizard
+
+    src = Path(args.source)
+    if not src.is_file():
+        raise UsageError(f"--from {src}: no such file")
+    try:
+        info, frames = read_session(src)
+        if info.procedure != "sensors":
+            raise UsageError(
+                f"--from {src}: a person's calibration session, not a sensor calibration; "
+                f"re-run it with oolglove calibrate --non-interactive --from {src}"
+            )
+        if args.side and args.side != info.side:
+            raise UsageError(f"--side {args.side}: the recording is of the {info.side} glove")
+        wizard = SensorWizard(info.side, TIMINGS[info.timing])
+        t = replay(wizard, frames, face)
+    except CalibrationError as e:
+        face.error(str(e), EXIT_FAILED)
+        return EXIT_FAILED
+    if wizard.result is None:
+        why = "the recording ended before the sensor calibration was complete"
+        wizard.abort(t, why)
+        face.error(f"{src}: {why}", EXIT_FAILED)
+        return EXIT_FAILED
+    return _finish(args, face, out, wizard.result, None, info.glove_serial)
+
+
+def _live(args, face, out: Path, timing_name: str, timings) -> int:
+    from calibration.recording import SessionInfo, SessionWriter
     from calibration.sensorcal import SensorWizard
-    from firmware_protocol import ImuSample
     from oolglove.transport import TransportError, open_transport
 
-    wizard = None
+    writer = wizard = None
     try:
         with open_transport(args.url) as glove:
             glove.start_stream()
             info = glove.device_info or glove.request_info()
-            reported = None if info is None else ("left" if info.side == 0 else "right")
-            if args.side and reported and args.side != reported:
-                face.error(
-                    f"--side {args.side}: the glove says it is a {reported} glove", EXIT_USAGE
-                )
-                return EXIT_USAGE
-            side = args.side or reported or "right"
-            if isinstance(face, _JsonFace):
+            side = glove_side(args.side, info)
+            serial = getattr(info, "serial_number", None)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            rec_path = session_path(out.parent, out.stem)
+            session = SessionInfo(side, "", None, timing_name, "sensors", serial)
+            writer = SessionWriter(rec_path, session, args.url)
+            if isinstance(face, JsonFace):
                 face.emit({"event": "connected", "url": args.url, "side": side,
-                           "rate_hz": getattr(info, "sample_rate_hz", None)})  # fmt: skip
+                           "rate_hz": getattr(info, "sample_rate_hz", None),
+                           "recording": str(rec_path)})  # fmt: skip
             else:
-                face.info(f"glove {args.url}: {side}")
+                face.info(f"glove {args.url}: {side}; recording the session to {rec_path}")
             wizard = SensorWizard(side, timings)
-            last = time.monotonic()
-            while not wizard.finished:
-                r = glove.recv(timeout_s=0.5)
-                now = time.monotonic()
-                if r is None:
-                    if now - last > NO_SAMPLES_S:
-                        wizard.abort(
-                            wizard.last_t,
-                            f"no samples from the glove for {NO_SAMPLES_S:g} s "
-                            f"({glove.last_error or 'no error'})",
-                        )
-                    continue
-                if not isinstance(r.message, ImuSample) or r.device_time_us is None:
-                    continue
-                last = now
-                t = r.device_time_us * 1e-6
-                if t <= wizard.last_t:
-                    continue  # a repeated or reordered sample: the wizard needs rising times
-                a = r.message.accel_mps2(glove.ranges)
-                g = r.message.gyro_rps(glove.ranges)
-                face.events(wizard.feed(t, a, g))
+            stream_recorded(glove, wizard, writer, face)
             with contextlib.suppress(TransportError, OSError):
                 glove.stop_stream()
     except KeyboardInterrupt:
-        if isinstance(face, _JsonFace):
-            face.emit({"event": "interrupted"})
+        if writer is not None:
+            writer.close("interrupted", "Ctrl-C or SIGTERM", wizard.takes if wizard else ())
+        kept = f"; the session recording is kept: {writer.path}" if writer else ""
+        if isinstance(face, JsonFace):
+            face.emit({"event": "interrupted", "recording": str(writer.path) if writer else None})
         else:
-            face.info("interrupted: nothing written")
+            face.info("interrupted: no calibration written" + kept)
         return EXIT_INTERRUPTED
     except (TransportError, OSError) as e:
+        if writer is not None:
+            writer.close("failed", str(e), wizard.takes if wizard else ())
         face.error(str(e), EXIT_FAILED)
         return EXIT_FAILED
-    return _finish(args, face, out, wizard.result, getattr(info, "serial_number", None))
+    return _finish(args, face, out, wizard.result, writer, serial)
 
 
 #: The profile ``quality`` field naming the glove (its DeviceInfo serial number) whose
@@ -197,29 +233,43 @@ def _live(args, face, out: Path, timings) -> int:
 GLOVE_SERIAL_FIELD = "glove_serial"
 
 
-def _finish(args, face, out: Path, result, serial: int | None = None) -> int:
+def _finish(args, face, out: Path, result, writer, serial: int | None) -> int:
+    """Write the calibration (only an "ok" result) and its report; close the recording
+    (``writer``, None when re-run from one) with the result. ``serial``: the glove's."""
     from dataclasses import replace
 
     from oolglove.atomic_file import write_atomic
 
     code = {"ok": EXIT_OK, "timeout": EXIT_TIMEOUT}.get(result.status, EXIT_FAILED)
     if result.profile is None:
-        face.error(f"sensor calibration {result.status}: {result.reason}; nothing written", code)
+        if writer is not None:
+            writer.close(result.status, result.reason, result.takes)
+        recorded = f" (session recorded: {writer.path})" if writer else ""
+        face.error(
+            f"sensor calibration {result.status}: {result.reason}; nothing written{recorded}",
+            code,
+        )
         return code
     if serial is not None:  # which glove these matrices belong to
         quality = {**(result.profile.quality or {}), GLOVE_SERIAL_FIELD: int(serial)}
         result = replace(result, profile=replace(result.profile, quality=quality))
     report = Path(str(out.with_suffix("")) + ".report.txt")
-    with _signals_held() as got:
+    files = {"profile": str(out), "report": str(report)}
+    if writer is not None:
+        files["recording"] = str(writer.path)
+    with signals_held() as got:
         try:
             out.parent.mkdir(parents=True, exist_ok=True)
             write_atomic(out, (result.profile.to_json() + "\n").encode())
-            write_atomic(report, report_text(result, args.url, out).encode())
+            write_atomic(report, report_text(result, args.url or args.source, out).encode())
         except OSError as e:
             face.error(f"cannot write {e.filename}: {e.strerror}", EXIT_FAILED)
             return EXIT_FAILED
-    if isinstance(face, _JsonFace):
-        face.emit({"event": "saved", "profile": str(out), "report": str(report)})
+        finally:
+            if writer is not None:
+                writer.close(result.status, "", result.takes, result.profile.to_json())
+    if isinstance(face, JsonFace):
+        face.emit({"event": "saved", **files})
     else:
         face.info(f"sensor calibration written: {out}")
         face.info(f"report: {report}")

@@ -1,0 +1,81 @@
+"""What both calibration commands share (`oolglove.cli._calibration_cli`, and the session
+metadata of `calibration.recording`): a repeated or reordered sample is skipped the same way
+live and from a recording, a clock that goes back (a reboot) fails the procedure with the
+reason, the glove's side and the recording's name, and the session metadata's procedure and
+glove serial round-trip and are validated."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from calibration import CalibrationError, HandMeasurements
+from calibration.poses import FAST
+from calibration.recording import SessionInfo
+from calibration.sensorcal import FAST as SENSOR_FAST
+from calibration.sensorcal import SensorWizard
+from calibration.wizard import Wizard
+from oolglove.cli._calibration_cli import (
+    CLOCK_BACK_S,
+    UsageError,
+    feed_frame,
+    glove_side,
+    session_path,
+)
+from oolglove.emulator.autopilot import Autopilot
+
+RATE = 200.0
+
+
+@pytest.mark.parametrize("procedure", ["person", "sensors"])
+def test_a_repeated_or_reordered_sample_is_skipped_and_a_reboot_fails(procedure):
+    pilot = Autopilot(2, timing="fast", procedure=procedure)
+    if procedure == "person":
+        wz = Wizard("right", HandMeasurements(0.19, 0.085), FAST)
+    else:
+        wz = SensorWizard("right", SENSOR_FAST)
+    events = []
+    for k in range(600):  # 3 s: past the first pose's announcement
+        t = k / RATE
+        events += feed_frame(wz, t, *pilot.sample(t))
+    last, n = wz.last_t, len(events)
+    a, g = pilot.sample(last)
+    assert feed_frame(wz, last, a, g) == []  # the same sample again
+    assert feed_frame(wz, last - 0.5, a, g) == []  # a late one
+    assert wz.last_t == last and not wz.finished and len(events) == n
+    feed_frame(wz, last + 1 / RATE, *pilot.sample(last + 1 / RATE))
+    assert wz.last_t == last + 1 / RATE  # the stream goes on after them
+    feed_frame(wz, 0.01, a, g)  # the clock began again
+    assert wz.finished and wz.result.status == "failed" and wz.result.profile is None
+    back = last + 1 / RATE - 0.01
+    assert back > CLOCK_BACK_S and f"clock went back {back:.1f} s" in wz.result.reason
+
+
+def test_the_glove_side_and_the_recording_name(tmp_path):
+    class Info:
+        side = 0  # DeviceInfo: 0 left, 1 right
+
+    assert glove_side(None, Info()) == "left" and glove_side("left", Info()) == "left"
+    assert glove_side(None, None) == "right" and glove_side("left", None) == "left"
+    with pytest.raises(UsageError, match="the glove says it is a left glove"):
+        glove_side("right", Info())
+    first = session_path(tmp_path, "ada-right")
+    first.write_bytes(b"")
+    second = session_path(tmp_path, "ada-right")
+    assert first.name.startswith("ada-right.session-") and first.suffix == ".mcap"
+    assert second != first and not second.exists()
+
+
+def test_the_session_metadata_keeps_the_procedure_and_the_glove_serial():
+    info = SessionInfo("left", "", None, "fast", "sensors", 123456)
+    assert SessionInfo.from_json(info.to_json(), "x.mcap") == info
+    older = json.loads(SessionInfo("right", "bo", None).to_json())
+    del older["procedure"], older["glove_serial"]  # a file written before they existed
+    back = SessionInfo.from_json(json.dumps(older), "x.mcap")
+    assert (back.procedure, back.glove_serial) == ("person", None)
+    for field, value, message in (("procedure", "dance", "procedure 'dance' is not one of"),
+                                  ("glove_serial", "7", "glove_serial '7' is not an integer"),
+                                  ("glove_serial", True, "glove_serial True is not")):  # fmt: skip
+        with pytest.raises(CalibrationError, match=message):
+            SessionInfo.from_json(json.dumps({**older, field: value}), "x.mcap")
