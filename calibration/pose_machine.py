@@ -13,12 +13,15 @@ holds that; a subclass says which pose comes next, what its events carry, when a
 counts as moved, how a finished take is judged and what an accepted one is kept as.
 
 Frames: ``t`` stream time (s, strictly increasing), accel (6, 3) m/s^2 and gyro (6, 3) rad/s
-in each sensor frame S; a NaN row is a module that did not answer.
+in each sensor frame S; a NaN row is a module that did not answer; optionally the glove's
+last reported board temperature (deg C, NaN: none), which goes into every segment whose
+frames all have one (``PoseSegment.temperature``: noted beside the gyro bias).
 """
 
 from __future__ import annotations
 
 import enum
+import math
 from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -43,7 +46,8 @@ CHECK_EVERY = 5  # frames between stillness checks
 #: Seconds of a collecting take in each movement check (after the take's first such span).
 MOVE_CHECK_S = 0.25
 
-Frame = tuple[float, np.ndarray, np.ndarray]  # (t s, accel (6, 3) m/s^2, gyro (6, 3) rad/s)
+# (t s, accel (6, 3) m/s^2, gyro (6, 3) rad/s, board temperature deg C or NaN)
+Frame = tuple[float, np.ndarray, np.ndarray, float]
 
 
 class State(enum.StrEnum):
@@ -93,19 +97,27 @@ def checks_as_dicts(qs) -> list[dict[str, Any]]:
     ]
 
 
+def frames_segment(name: str, frames: list[Frame]) -> PoseSegment:
+    """The frames as the PoseSegment ``name``, with their temperatures (N,) deg C when every
+    frame has one; a CalibrationError when they cannot be one (units, shapes)."""
+    temps = np.array([f[3] if len(f) > 3 else math.nan for f in frames], float)
+    return PoseSegment(
+        name,
+        np.array([f[0] for f in frames]),
+        np.array([f[1] for f in frames]),
+        np.array([f[2] for f in frames]),
+        temperature=temps if len(temps) and np.isfinite(temps).all() else None,
+    )
+
+
 def segment_from_frames(name: str, frames: list[Frame]) -> PoseSegment | None:
-    """The frames (t, accel, gyro) as a PoseSegment, or None when they cannot be one (too
-    few, a module missing, absurd values)."""
+    """The frames as a PoseSegment (:func:`frames_segment`), or None when they cannot be one
+    (too few, a module missing, absurd values)."""
     if len(frames) < 2:
         return None
     try:
         with np.errstate(all="ignore"):  # absurd values are rejected by the validation
-            return PoseSegment(
-                name,
-                np.array([f[0] for f in frames]),
-                np.array([f[1] for f in frames]),
-                np.array([f[2] for f in frames]),
-            )
+            return frames_segment(name, frames)
     except CalibrationError:
         return None
 
@@ -190,11 +202,13 @@ class PoseMachine:
     def finished(self) -> bool:
         return self.result is not None
 
-    def feed(self, t: float, accel, gyro) -> list[Event]:
+    def feed(self, t: float, accel, gyro, temperature_c: float = math.nan) -> list[Event]:
         """One frame: ``t`` stream time (s, strictly increasing), ``accel`` (6, 3) m/s^2 and
-        ``gyro`` (6, 3) rad/s in each sensor frame (a NaN row: module missing); returns the
-        events it caused, in order. A frame that is not (6, 3) numbers, or a time that does
-        not increase, is a CalibrationError and changes nothing."""
+        ``gyro`` (6, 3) rad/s in each sensor frame (a NaN row: module missing),
+        ``temperature_c`` the glove's last reported board temperature (deg C; NaN: none);
+        returns the events it caused, in order. A frame that is not (6, 3) numbers, a
+        temperature that is not a number, or a time that does not increase, is a
+        CalibrationError and changes nothing."""
         if self.result is not None:
             return []
         t = float(t)
@@ -206,6 +220,12 @@ class PoseMachine:
         except (TypeError, ValueError) as e:
             raise CalibrationError(
                 f"frame: accel and gyro must be ({N_MODULES}, 3) numbers (modules, xyz): {e}"
+            ) from None
+        try:
+            temp = float(temperature_c)
+        except (TypeError, ValueError):
+            raise CalibrationError(
+                f"temperature_c: expected degrees C or NaN, got {temperature_c!r}"
             ) from None
         self._t_last = t
         out: list[Event] = []
@@ -219,18 +239,19 @@ class PoseMachine:
             )
             return out
         self._n += 1
-        self._recent.append((t, a, g))
+        frame = (t, a, g, temp)
+        self._recent.append(frame)
         horizon = max(self.timings.still_s, 0.1)
         while self._recent and self._recent[0][0] < t - horizon:
             self._recent.popleft()
         if self._turn_frames is not None:
-            self._turn_frames.append((t, a, g))
+            self._turn_frames.append(frame)
             while self._turn_frames[0][0] < t - MAX_TURN_S:
                 self._turn_frames.popleft()
                 self._turn_cut = True
-        self._on_frame(t, a, g)
+        self._on_frame(frame)
         if self._state is State.COLLECTING:
-            self._collect(t, a, g, out)
+            self._collect(frame, out)
         elif self._n % CHECK_EVERY == 0:
             self._wait(t, out)
         return out
@@ -259,7 +280,7 @@ class PoseMachine:
         """The ``pose`` event's fields (``attempt`` is added after them)."""
         raise NotImplementedError
 
-    def _on_frame(self, t: float, a: np.ndarray, g: np.ndarray) -> None:
+    def _on_frame(self, frame: Frame) -> None:
         """Every frame, after the windows are updated and before the state acts on it."""
 
     def _before_enter(self, state: State) -> None:
@@ -351,13 +372,14 @@ class PoseMachine:
             self._enter(State.COLLECTING, t, out)
             self._t_progress = -np.inf
 
-    def _collect(self, t: float, a: np.ndarray, g: np.ndarray, out: list[Event]) -> None:
+    def _collect(self, frame: Frame, out: list[Event]) -> None:
+        t, a, g, _ = frame
         missing = _missing_modules(a, g)
         if missing:
             reason = f"module {', '.join(missing)} stopped answering; check the glove"
             self._abort_take(t, reason, "module_missing", out)
             return
-        self._take.append((t, a, g))
+        self._take.append(frame)
         t0 = self._take[0][0]
         if len(self._take) % CHECK_EVERY == 0 and t - t0 >= MOVE_CHECK_S:
             recent = [r for r in self._take if r[0] >= t - MOVE_CHECK_S]

@@ -9,6 +9,9 @@ DESIGN.md section 7):
   transport received them (device info, samples, status, acks), so nothing is lost;
 * channel ``oolglove/{side}/imu`` (``ImuFrame``): each sample decoded to SI units (the
   values the wizard was fed, float32), ``device_time_us`` the stream clock;
+* channel ``oolglove/{side}/status`` (``GloveStatus``): one per device status message (about
+  once a second): the board temperature the procedure notes beside the gyro bias, battery,
+  and the link's counters at that moment;
 * metadata ``oolglove.session`` (task "calibration", operator = the person, started_utc,
   oolglove_version, gloves), ``oolglove.calibration`` (key ``json``: :data:`SESSION_FORMAT`,
   the procedure: "person" for `oolglove calibrate`'s wizard, "sensors" for `oolglove
@@ -18,19 +21,22 @@ DESIGN.md section 7):
   was written, ``oolglove.profile.{side}``.
 
 Sessions of either procedure are written and read here; re-running one with the other
-procedure's command is an error naming the right one. The wizard sees
-``t = device_time_us * 1e-6`` and the float32 values of the imu channel both
-live and from the file, so re-running it on a file reproduces the live result exactly.
+procedure's command is an error naming the right one. The procedure sees
+``t = device_time_us * 1e-6``, the float32 values of the imu channel and the last reported
+temperature (:class:`SessionFrame`) both live and from the file, so re-running it on a file
+reproduces the live result exactly.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import struct
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -42,6 +48,23 @@ PROCEDURES = ("person", "sensors")
 SESSION_VERSION = 1
 CALIBRATION_METADATA = "oolglove.calibration"
 RESULT_METADATA = "oolglove.calibration.result"
+
+
+class SessionFrame(NamedTuple):
+    """One sample as a procedure is fed it: ``t`` device time (s), ``accel`` (6, 3) m/s^2,
+    ``gyro`` (6, 3) rad/s (sensor frames), ``temperature_c`` the glove's last reported board
+    temperature (deg C; NaN: none reported yet, or the glove does not report one)."""
+
+    t: float
+    accel: np.ndarray
+    gyro: np.ndarray
+    temperature_c: float = math.nan
+
+
+def reported_temperature_c(status) -> float:
+    """A `firmware_protocol.DeviceStatus`'s board temperature (deg C), NaN when the device
+    does not report one (``temperature_cdeg`` -32768)."""
+    return math.nan if status.temperature_cdeg == -32768 else status.temperature_cdeg * 0.01
 
 
 @dataclass(frozen=True)
@@ -128,7 +151,8 @@ def _link_kind(url: str) -> str:
 
 class SessionWriter:
     """Writes a calibration session (see the module docstring). ``add(received, accel,
-    gyro)`` per received message (accel, gyro (6, 3) SI for samples, None otherwise);
+    gyro, stats)`` per received message (accel, gyro (6, 3) SI for samples, None otherwise;
+    ``stats`` the transport's `TransportStats`, for the status channel's counters);
     ``close(status, reason, takes, profile_json)`` writes the result and finishes the file.
     The file is written in chunks, so an interrupted session is still readable."""
 
@@ -136,7 +160,14 @@ class SessionWriter:
         from mcap.writer import CompressionType, Writer
 
         import oolglove
-        from oolglove.messages import MESSAGE_ENCODING, ImuFrame, RawLinkBytes, schema
+        from firmware_protocol import DeviceStatus
+        from oolglove.messages import (
+            MESSAGE_ENCODING,
+            GloveStatus,
+            ImuFrame,
+            RawLinkBytes,
+            schema,
+        )
         from oolglove.record.format import PROFILE, SESSION_METADATA
 
         self.path = Path(path)
@@ -148,11 +179,14 @@ class SessionWriter:
         for cls, key in (
             (RawLinkBytes, f"oolglove/{info.side}/raw"),
             (ImuFrame, f"oolglove/{info.side}/imu"),
+            (GloveStatus, f"oolglove/{info.side}/status"),
         ):
             name, enc, data = schema(cls)
             sid = self._w.register_schema(name, enc, data)
             self._ch[cls] = self._w.register_channel(key, MESSAGE_ENCODING, sid)
-        self._ImuFrame, self._Raw = ImuFrame, RawLinkBytes
+        self._ImuFrame, self._Raw, self._Status = ImuFrame, RawLinkBytes, GloveStatus
+        self._DeviceStatus = DeviceStatus
+        self._temperature_c = math.nan  # the last reported board temperature, deg C
         self._link = _link_kind(url)
         self._w.add_metadata(
             SESSION_METADATA,
@@ -165,7 +199,7 @@ class SessionWriter:
             },
         )
         self._w.add_metadata(CALIBRATION_METADATA, {"json": info.to_json()})
-        self._seq = {RawLinkBytes: 0, ImuFrame: 0}
+        self._seq = {RawLinkBytes: 0, ImuFrame: 0, GloveStatus: 0}
         self.frames = 0
         self._closed = False
 
@@ -177,9 +211,10 @@ class SessionWriter:
             self._ch[cls], log_time=log_ns, data=payload, publish_time=log_ns, sequence=seq
         )
 
-    def add(self, received, accel=None, gyro=None) -> tuple[float, np.ndarray, np.ndarray] | None:
+    def add(self, received, accel=None, gyro=None, stats=None) -> SessionFrame | None:
         """Record one received message; for a sample (accel, gyro given) return what the
-        wizard is fed: (t s, accel, gyro) as stored (float32 values, device time)."""
+        procedure is fed: the :class:`SessionFrame` as stored (float32 values, device time,
+        the last reported temperature). A device status also goes to the status channel."""
         from oolglove.messages import monotonic_to_host_ns
 
         log_ns = monotonic_to_host_ns(received.host_time)
@@ -193,6 +228,9 @@ class SessionWriter:
             ),
             log_ns,
         )
+        if isinstance(received.message, self._DeviceStatus):
+            self._temperature_c = reported_temperature_c(received.message)
+            self._add_status(received.message, stats, log_ns)
         if accel is None or received.device_time_us is None:
             return None
         status = np.asarray(getattr(received.message, "status", (1,) * 6), np.uint8)
@@ -211,7 +249,24 @@ class SessionWriter:
         )
         self._add(self._ImuFrame, frame, log_ns)
         self.frames += 1
-        return received.device_time_us * 1e-6, a, g
+        return SessionFrame(received.device_time_us * 1e-6, a, g, self._temperature_c)
+
+    def _add_status(self, status, stats, log_ns: int) -> None:
+        side = self.info.side
+        if stats is not None:
+            msg = self._Status.from_transport_stats(stats, side, device_status=status)
+        else:
+            msg = self._Status(
+                side=side,
+                health="streaming",
+                temperature_c=reported_temperature_c(status),
+                battery_v=status.battery_mv * 1e-3 if status.battery_mv else math.nan,
+                uptime_s=status.uptime_ms * 1e-3,
+                imu_errors=int(status.imu_errors),
+                fifo_overruns=int(status.fifo_overruns),
+                tx_dropped=int(status.tx_dropped),
+            )
+        self._add(self._Status, msg, log_ns)
 
     def close(self, status: str, reason: str = "", takes=(), profile_json: str | None = None):
         if self._closed:
@@ -260,13 +315,12 @@ class _Bounded:
         return self._f.read(n)
 
 
-def read_session(
-    path: str | Path,
-) -> tuple[SessionInfo, Iterator[tuple[float, np.ndarray, np.ndarray]]]:
-    """(info, frames) of a recorded calibration session; frames yields (t s, accel (6, 3)
-    m/s^2, gyro (6, 3) rad/s) in order. Raises CalibrationError naming the problem (not an
-    MCAP file, no calibration metadata, no imu channel)."""
-    from oolglove.messages import ImuFrame
+def read_session(path: str | Path) -> tuple[SessionInfo, Iterator[SessionFrame]]:
+    """(info, frames) of a recorded calibration session; frames yields each
+    :class:`SessionFrame` (t s, accel (6, 3) m/s^2, gyro (6, 3) rad/s, the temperature last
+    reported before it, deg C or NaN) in order. Raises CalibrationError naming the problem
+    (not an MCAP file, no calibration metadata, no imu channel)."""
+    from oolglove.messages import GloveStatus, ImuFrame
     from oolglove.record.reader import Recording, RecordingError
 
     path = Path(path)
@@ -287,6 +341,7 @@ def read_session(
         )
     info = SessionInfo.from_json(meta[CALIBRATION_METADATA].get("json", ""), str(path))
     topic = f"oolglove/{info.side}/imu"
+    status_topic = f"oolglove/{info.side}/status"
 
     def frames():
         from mcap.exceptions import McapError
@@ -296,25 +351,28 @@ def read_session(
 
         from oolglove.messages import MessageError, decode
 
-        n, wanted = 0, set()
+        n, wanted, temperature_c = 0, set(), math.nan
         try:
             with path.open("rb") as f:
                 # sequentially, in file order (the order the wizard saw; samples read in one
                 # burst share a receive time), so a truncated file gives what precedes the cut
                 for r in StreamReader(_Bounded(f, path.stat().st_size)).records:
-                    if isinstance(r, Channel) and r.topic == topic:
+                    if isinstance(r, Channel) and r.topic in (topic, status_topic):
                         wanted.add(r.id)
                     elif isinstance(r, McapMessage) and r.channel_id in wanted:
                         try:
                             msg = decode(r.data)
                         except MessageError:
                             continue  # a corrupt record is not a sample
-                        if isinstance(msg, ImuFrame):
+                        if isinstance(msg, GloveStatus):
+                            temperature_c = float(msg.temperature_c)
+                        elif isinstance(msg, ImuFrame):
                             n += 1
-                            yield (
+                            yield SessionFrame(
                                 msg.device_time_us * 1e-6,
                                 msg.accel.astype(float),
                                 msg.gyro.astype(float),
+                                temperature_c,
                             )
         except (McapError, ValueError, EOFError, OSError, struct.error) as e:
             if n == 0:

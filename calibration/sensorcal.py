@@ -65,6 +65,7 @@ from calibration.pose_machine import (
     State,
     Take,
     checks_as_dicts,
+    frames_segment,
     frames_still,
 )
 from calibration.poses import PoseTimings
@@ -229,10 +230,7 @@ class SensorWizard(PoseMachine):
         return self.timings.collect_s["face"]
 
     def _judge(self, tt: np.ndarray):
-        seg = PoseSegment(
-            self.pose_name, tt, np.array([r[1] for r in self._take]),
-            np.array([r[2] for r in self._take]),
-        )  # fmt: skip
+        seg = frames_segment(self.pose_name, self._take)
         qs, up = self._gate(seg)
         return seg, qs, up
 

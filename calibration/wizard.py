@@ -68,6 +68,7 @@ from calibration.pose_machine import (
     State,
     Take,
     checks_as_dicts,
+    frames_segment,
     frames_still,
     segment_from_frames,
 )
@@ -156,7 +157,7 @@ class Wizard(PoseMachine):
         self.accepted: dict[str, PoseSegment] = {}
         self.result: WizardResult | None = None
         self._k = 0
-        self._shake_frames: deque = deque()  # (t, accel, gyro) of the shake
+        self._shake_frames: deque = deque()  # the shake's frames
         self._shake: PoseSegment | None = None
 
     @property
@@ -189,10 +190,10 @@ class Wizard(PoseMachine):
             "instruction": p.instruction,
         }
 
-    def _on_frame(self, t: float, a: np.ndarray, g: np.ndarray) -> None:
+    def _on_frame(self, frame) -> None:
         if self._state is State.WAITING_STILL and self.pose.shake_before:
-            self._shake_frames.append((t, a, g))
-            while self._shake_frames[0][0] < t - MAX_SHAKE_S:
+            self._shake_frames.append(frame)
+            while self._shake_frames[0][0] < frame[0] - MAX_SHAKE_S:
                 self._shake_frames.popleft()
 
     def _before_enter(self, state: State) -> None:
@@ -233,13 +234,7 @@ class Wizard(PoseMachine):
 
     def _segment(self, name: str, keep: np.ndarray) -> PoseSegment:
         """The take's frames where ``keep`` as the segment ``name``."""
-        frames = [r for r, k in zip(self._take, keep, strict=True) if k]
-        return PoseSegment(
-            name,
-            np.array([r[0] for r in frames]),
-            np.array([r[1] for r in frames]),
-            np.array([r[2] for r in frames]),
-        )
+        return frames_segment(name, [r for r, k in zip(self._take, keep, strict=True) if k])
 
     def _redo_from(self, qs: list[Quality]) -> State:
         # the flex take is redone from stillness: the person is already in the pose

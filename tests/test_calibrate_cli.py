@@ -113,8 +113,13 @@ def test_the_wizard_runs_end_to_end_under_a_pty(pty_run):
     report = (folder / "ada-right.report.txt").read_text()
     assert "takes:" in report and "redo" in report and "accepted" in report
     assert not (folder / "ada-right.report.png").exists()  # --no-png (drawn by --from below)
+    # the glove reports its board temperature (status, 1 Hz): noted beside the gyro bias
+    reported = DeviceConfig().temperature_cdeg / 100
+    assert profile.quality["gyro_bias.temperature_c"] == pytest.approx(reported)
     (rec,) = folder.glob("ada-right.session-*.mcap")
-    info = read_session(rec)[0]
+    info, frames = read_session(rec)
+    temps = np.array([f.temperature_c for f in frames])
+    assert np.isfinite(temps).mean() > 0.9 and np.nanmax(np.abs(temps - reported)) < 1e-4
     assert (info.procedure, info.person) == ("person", "ada")
     assert info.glove_serial == DeviceConfig().serial_number  # for --from ... --sensors
     assert not [p for p in folder.iterdir() if ".tmp" in p.name or p.name.startswith(".")]

@@ -99,6 +99,8 @@ def test_the_procedure_runs_end_to_end_under_a_pty(pty_run):
         np.testing.assert_allclose(est.gyro_matrix, t.gyro_matrix, atol=0.02)  # frame: R
     assert profile.quality["sensor_calibration.faces"] == 12
     assert profile.quality["glove_serial"] == DeviceConfig().serial_number  # whose sensors
+    reported = DeviceConfig().temperature_cdeg / 100  # the status messages' board temperature
+    assert profile.quality["gyro_bias.temperature_c"] == pytest.approx(reported)
     report = (out.parent / "glove.sensors.report.txt").read_text()
     assert "PASS" in report and "face_12 attempt 1" in report and "accepted" in report
     assert "gyro  M" in report and "--sensors" in report

@@ -158,7 +158,34 @@ def test_timestamps_must_increase_and_frames_have_six_modules():
         wz.feed(2.0, np.zeros((5, 3)), np.zeros((6, 3)))
     with pytest.raises(CalibrationError, match=r"must be \(6, 3\) numbers"):
         wz.feed(3.0, np.zeros((6, 3)), [["a"] * 3] * 6)
+    with pytest.raises(CalibrationError, match="temperature_c: expected degrees C"):
+        wz.feed(4.0, np.zeros((6, 3)), np.zeros((6, 3)), "warm")
     assert wz.last_t == 1.0  # a refused frame leaves the wizard where it was
+
+
+def test_the_reported_temperature_is_noted_beside_the_gyro_bias():
+    """Fed the glove's board temperature (a status message about once a second), the
+    wizard puts it in the segments whose frames all have one; the bias notes it."""
+    pilot = Autopilot(4, timing="fast")
+    length, breadth = pilot.measurements_mm()
+    wz = Wizard("right", HandMeasurements(length / 1e3, breadth / 1e3), FAST)
+    for k in range(int(60 * RATE)):
+        t = k / RATE
+        # none reported in the first second, then 31.5 C warming by 0.1 C a second
+        wz.feed(t, *pilot.sample(t), np.nan if t < 1.0 else 31.5 + 0.1 * np.floor(t))
+        if wz.finished:
+            break
+    assert wz.result.status == "ok"
+    session = wz.result.session
+    flat = session.pose("flat")
+    assert flat.temperature is not None and flat.temperature.shape == flat.t.shape
+    np.testing.assert_allclose(flat.temperature, 31.5 + 0.1 * np.floor(flat.t))
+    noted = wz.result.profile.quality["gyro_bias.temperature_c"]
+    assert flat.temperature.min() <= noted <= flat.temperature.max()
+    # without a reported temperature nothing is noted (the same session as before)
+    clean = run_wizard(seed=4)[0]
+    assert clean.result.session.pose("flat").temperature is None
+    assert "gyro_bias.temperature_c" not in clean.result.profile.quality
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])

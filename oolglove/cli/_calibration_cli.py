@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import signal
 import time
 from pathlib import Path
@@ -105,15 +106,16 @@ def session_path(folder: Path, stem: str) -> Path:
     return path
 
 
-def feed_frame(procedure, t: float, accel, gyro) -> list:
-    """Feed one frame (``t`` device time s; accel (6, 3) m/s^2, gyro (6, 3) rad/s) to
-    ``procedure`` (a Wizard or SensorWizard), guarding its rising-times rule the same way
+def feed_frame(procedure, t: float, accel, gyro, temperature_c: float = math.nan) -> list:
+    """Feed one frame (``t`` device time s; accel (6, 3) m/s^2, gyro (6, 3) rad/s; the
+    glove's last reported temperature, deg C or NaN) to ``procedure`` (a Wizard or
+    SensorWizard), guarding its rising-times rule the same way
     live and from a recording: a sample at or before the last one fed by less than
     :data:`CLOCK_BACK_S` is skipped (repeated or reordered), a larger step back fails the
     procedure (the glove's clock began again). Returns the events."""
     last = procedure.last_t
     if t > last:
-        return procedure.feed(t, accel, gyro)
+        return procedure.feed(t, accel, gyro, temperature_c)
     if last - t > CLOCK_BACK_S:
         procedure.abort(
             last,
@@ -124,11 +126,12 @@ def feed_frame(procedure, t: float, accel, gyro) -> list:
 
 
 def replay(procedure, frames, face) -> float | None:
-    """Feed a recording's frames ((t, accel, gyro), `calibration.recording.read_session`)
+    """Feed a recording's frames (`calibration.recording.SessionFrame`, from `read_session`)
     until the procedure finishes; returns the last frame's time (s), None without frames."""
     t = None
-    for t, a, g in frames:
-        face.events(feed_frame(procedure, t, a, g))
+    for frame in frames:
+        t = frame.t
+        face.events(feed_frame(procedure, *frame))
         if procedure.finished:
             break
     return t
@@ -137,8 +140,9 @@ def replay(procedure, frames, face) -> float | None:
 def stream_recorded(glove, procedure, writer, face) -> None:
     """Receive from an open, streaming ``glove`` (`oolglove.transport`) until ``procedure``
     finishes: every message goes into ``writer`` (a `calibration.recording.SessionWriter`),
-    every sample, as recorded, into the procedure, its events to ``face``. No sample for
-    :data:`NO_SAMPLES_S` s fails the procedure."""
+    every sample, as recorded (with the temperature of the glove's last status message),
+    into the procedure, its events to ``face``. No sample for :data:`NO_SAMPLES_S` s fails
+    the procedure."""
     from firmware_protocol import ImuSample
 
     last = time.monotonic()
@@ -154,7 +158,7 @@ def stream_recorded(glove, procedure, writer, face) -> None:
                 )
             continue
         if not isinstance(r.message, ImuSample):
-            writer.add(r)
+            writer.add(r, stats=glove.stats)
             continue
         last = now
         fed = writer.add(r, r.message.accel_mps2(glove.ranges), r.message.gyro_rps(glove.ranges))
