@@ -15,6 +15,7 @@ import contextlib
 import json
 import math
 import signal
+import sys
 import time
 from pathlib import Path
 
@@ -164,3 +165,39 @@ def stream_recorded(glove, procedure, writer, face) -> None:
         fed = writer.add(r, r.message.accel_mps2(glove.ranges), r.message.gyro_rps(glove.ranges))
         if fed is not None:
             face.events(feed_frame(procedure, *fed))
+
+
+def run_with_face(args, rich_face, body) -> int:
+    """Run ``body(args, face)`` with the command's face (``--jsonl``: :class:`JsonFace` on
+    stdout, else ``rich_face()``): a UsageError is exit 2 with its message, and the face is
+    closed however it ends."""
+    face = JsonFace(sys.stdout) if args.jsonl else rich_face()
+    try:
+        return body(args, face)
+    except UsageError as e:
+        face.error(str(e), EXIT_USAGE)
+        return EXIT_USAGE
+    finally:
+        face.close()
+
+
+def interrupted(face, writer, procedure, what: str) -> int:
+    """Ctrl-C or SIGTERM during a live run: the recording (``writer``, if it was opened)
+    closed as interrupted and kept, the face told that no ``what`` was written; exit 130."""
+    if writer is not None:
+        writer.close("interrupted", "Ctrl-C or SIGTERM", procedure.takes if procedure else ())
+    if isinstance(face, JsonFace):
+        face.emit({"event": "interrupted", "recording": str(writer.path) if writer else None})
+    else:
+        kept = f"; the session recording is kept: {writer.path}" if writer else ""
+        face.info(f"interrupted: no {what} written{kept}")
+    return EXIT_INTERRUPTED
+
+
+def link_failed(face, writer, procedure, error: Exception) -> int:
+    """The glove's link or a file failed during a live run: the recording closed as failed
+    with the reason, the error shown; exit 1."""
+    if writer is not None:
+        writer.close("failed", str(error), procedure.takes if procedure else ())
+    face.error(str(error), EXIT_FAILED)
+    return EXIT_FAILED

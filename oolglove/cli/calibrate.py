@@ -23,12 +23,14 @@ from oolglove.cli._calibration_cli import (
     EXIT_INTERRUPTED,
     EXIT_OK,
     EXIT_TIMEOUT,
-    EXIT_USAGE,
     Formatter,
     JsonFace,
     UsageError,
     glove_side,
+    interrupted,
+    link_failed,
     replay,
+    run_with_face,
     session_path,
     signals_held,
     stream_recorded,
@@ -266,14 +268,7 @@ def _person(args) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    face = JsonFace(sys.stdout) if args.jsonl else _RichFace()
-    try:
-        return _run(args, face)
-    except UsageError as e:
-        face.error(str(e), EXIT_USAGE)
-        return EXIT_USAGE
-    finally:
-        face.close()
+    return run_with_face(args, _RichFace, _run)
 
 
 def _run(args, face) -> int:
@@ -412,22 +407,9 @@ def _live(args, face, person, store, meas, timing_name, timings) -> int:
             with contextlib.suppress(TransportError, OSError):
                 glove.stop_stream()
     except KeyboardInterrupt:
-        takes = wizard.takes if wizard else ()
-        if writer is not None:
-            writer.close("interrupted", "Ctrl-C or SIGTERM", takes)
-        msg = "interrupted: no profile written" + (
-            f"; the session recording is kept: {writer.path}" if writer else ""
-        )
-        if isinstance(face, JsonFace):
-            face.emit({"event": "interrupted", "recording": str(writer.path) if writer else None})
-        else:
-            face.info(msg)
-        return EXIT_INTERRUPTED
+        return interrupted(face, writer, wizard, "profile")
     except (TransportError, OSError) as e:
-        if writer is not None:
-            writer.close("failed", str(e), wizard.takes if wizard else ())
-        face.error(str(e), EXIT_FAILED)
-        return EXIT_FAILED
+        return link_failed(face, writer, wizard, e)
     return _finish(args, face, person, store, wizard.result, writer)
 
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import sys
 from pathlib import Path
 
 from oolglove.cli._calibration_cli import (
@@ -26,12 +25,14 @@ from oolglove.cli._calibration_cli import (
     EXIT_INTERRUPTED,
     EXIT_OK,
     EXIT_TIMEOUT,
-    EXIT_USAGE,
     Formatter,
     JsonFace,
     UsageError,
     glove_side,
+    interrupted,
+    link_failed,
     replay,
+    run_with_face,
     session_path,
     signals_held,
     stream_recorded,
@@ -125,14 +126,7 @@ class _RichFace(RichWizardFace):
 
 
 def run(args: argparse.Namespace) -> int:
-    face = JsonFace(sys.stdout) if args.jsonl else _RichFace()
-    try:
-        return _run(args, face)
-    except UsageError as e:
-        face.error(str(e), EXIT_USAGE)
-        return EXIT_USAGE
-    finally:
-        face.close()
+    return run_with_face(args, _RichFace, _run)
 
 
 def _run(args, face) -> int:
@@ -212,19 +206,9 @@ def _live(args, face, out: Path, timing_name: str, timings) -> int:
             with contextlib.suppress(TransportError, OSError):
                 glove.stop_stream()
     except KeyboardInterrupt:
-        if writer is not None:
-            writer.close("interrupted", "Ctrl-C or SIGTERM", wizard.takes if wizard else ())
-        kept = f"; the session recording is kept: {writer.path}" if writer else ""
-        if isinstance(face, JsonFace):
-            face.emit({"event": "interrupted", "recording": str(writer.path) if writer else None})
-        else:
-            face.info("interrupted: no calibration written" + kept)
-        return EXIT_INTERRUPTED
+        return interrupted(face, writer, wizard, "calibration")
     except (TransportError, OSError) as e:
-        if writer is not None:
-            writer.close("failed", str(e), wizard.takes if wizard else ())
-        face.error(str(e), EXIT_FAILED)
-        return EXIT_FAILED
+        return link_failed(face, writer, wizard, e)
     return _finish(args, face, out, wizard.result, writer, serial)
 
 
