@@ -99,12 +99,18 @@ def test_bad_input_is_a_clear_error(session):
         rezero("alice", np.arange(10.0), np.zeros((10, 6, 3)), np.zeros((10, 6, 3)))
 
 
-def test_the_cli_rezeroes_a_stored_profile_from_a_glove(tmp_path, capsys):
+@pytest.mark.parametrize(
+    "faults",
+    ["", "&clock_jump=0.7", "&duplicate=0.05&reorder=0.05"],
+    ids=["clean", "reboot-mid-window", "duplicated-and-reordered"],
+)
+def test_the_cli_rezeroes_a_stored_profile_from_a_glove(tmp_path, capsys, faults):
     store = ProfileStore(tmp_path)
     nominal = CalibrationProfile.default("right")
     store.save(_drifted(nominal, tilt_deg=5.0, bias_dps=2.0), "kim")
-    # the glove: the simulator's still hand (error-free sensors, nominal mounts), in-process
-    url = "sim://right?motion=still&seed=2"
+    # the glove: the simulator's still hand (error-free sensors, nominal mounts), in-process;
+    # a reboot 0.7 s in restarts the device clock inside the first still window
+    url = "sim://right?motion=still&seed=2" + faults
     code = main(["rezero", url, "--person", "kim", "--dir", str(tmp_path), "--jsonl"])
     out = capsys.readouterr().out.splitlines()
     assert code == 0, out

@@ -17,8 +17,14 @@ from collections import deque
 from pathlib import Path
 
 from oolglove.cli._args import positive
-
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+from oolglove.cli._calibration_cli import (
+    CLOCK_BACK_S,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_TIMEOUT,
+    EXIT_USAGE,
+)
 
 EPILOG = """\
 exit status:
@@ -80,6 +86,7 @@ def _say(args, event: dict, text: str, err: bool = False) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from calibration import CalibrationError
     from calibration.rezero import rezero
     from oolglove.atomic_file import write_atomic
     from oolglove.cli.calibrate import _person
@@ -122,7 +129,10 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     t, a, g = (np.array(x) for x in zip(*frames, strict=True))
-    res = rezero(profile, t, a, g)
+    try:
+        res = rezero(profile, t, a, g)
+    except CalibrationError as e:  # frames no estimate can use (units): say so, change nothing
+        return fail(EXIT_FAILED, f"not re-zeroed: {e}")
     if res.profile is None:
         return fail(EXIT_FAILED, f"not re-zeroed: {res.quality.reason}")
     out = Path(args.out) if args.out else path
@@ -176,6 +186,10 @@ def _still_frames(args):
             if r is None or not isinstance(r.message, ImuSample) or r.device_time_us is None:
                 continue
             t = r.device_time_us * 1e-6
+            if buf and t <= buf[-1][0]:
+                if buf[-1][0] - t <= CLOCK_BACK_S:
+                    continue  # a repeated or reordered sample
+                buf.clear()  # the glove's clock began again (a reboot): a new still window
             buf.append((t, r.message.accel_mps2(glove.ranges), r.message.gyro_rps(glove.ranges)))
             while buf and buf[0][0] < t - args.still:
                 buf.popleft()
