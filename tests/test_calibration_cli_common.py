@@ -6,9 +6,13 @@ glove serial round-trip and are validated."""
 
 from __future__ import annotations
 
+import itertools
 import json
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from calibration import CalibrationError, HandMeasurements
 from calibration.poses import FAST
@@ -79,3 +83,27 @@ def test_the_session_metadata_keeps_the_procedure_and_the_glove_serial():
                                   ("glove_serial", True, "glove_serial True is not")):  # fmt: skip
         with pytest.raises(CalibrationError, match=message):
             SessionInfo.from_json(json.dumps({**older, field: value}), "x.mcap")
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-5.0, 5.0, allow_nan=False), min_size=1, max_size=80))
+def test_any_order_of_sample_times_is_fed_or_refused_never_a_crash(steps):
+    """Sample times that repeat, jump and go back (a link that duplicates, reorders, a glove
+    that reboots): the guard feeds only rising times, and a step back over CLOCK_BACK_S
+    ends the procedure as failed."""
+    wz = Wizard("right", None, FAST)
+    still = (np.tile([0.0, 0.0, 9.81], (6, 1)), np.zeros((6, 3)))
+    t, fed, rebooted = 10.0, [], False
+    for step in steps:
+        t += step / 10.0
+        before = wz.last_t
+        feed_frame(wz, t, *still)
+        if wz.finished:
+            rebooted = before - t > CLOCK_BACK_S
+            break
+        if wz.last_t != before:
+            fed.append(wz.last_t)
+    assert all(b > a for a, b in itertools.pairwise(fed))  # only rising times fed
+    if wz.finished:  # by the reboot, or by a wait that timed out (no movement)
+        assert ("clock went back" in wz.result.reason) == rebooted
+        assert rebooted or wz.result.status == "timeout"
