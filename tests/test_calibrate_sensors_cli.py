@@ -155,6 +155,10 @@ def test_a_session_of_the_other_procedure_names_the_right_command(tmp_path, caps
     text = "".join(capsys.readouterr())
     assert code == 2 and "sensor calibration" in text
     assert f"oolglove calibrate-sensors --from {sensors} --out PATH" in text
+    code = main(["calibrate-sensors", "--from", str(sensors), "--out", str(tmp_path / "s.json"),
+                 "--side", "left"])  # fmt: skip
+    text = "".join(capsys.readouterr())
+    assert code == 2 and "--side left: the recording is of the right glove" in text
     assert sorted(p.name for p in tmp_path.iterdir()) == [person.name, sensors.name]
 
 
