@@ -197,10 +197,11 @@ def estimate_profile(
         moving takes' estimators see is then the calibrated rate."""
         return None if seg is None else _gyro_corrected(seg, bias, gyro_matrices)
 
+    flex = rates_corrected(session.pose("flex"))
     mounts, pose_q = estimate_mounts(
         flat,
         session.pose("vertical"),
-        rates_corrected(session.pose("flex")),
+        flex,
         session.side,
         fits,
         bias,
@@ -241,7 +242,6 @@ def estimate_profile(
                          zip(MODULE_NAMES[1:], la.residual_ms2[1:], strict=True)})  # fmt: skip
             qs.append(Quality("leverarm", True, figs))
             arms = None
-            flex = rates_corrected(session.pose("flex"))
             if flexarm and flex is not None and segments == DEFAULT_SEGMENTS:
                 try:
                     f12 = coupling_flex_functions(session.side)

@@ -100,7 +100,7 @@ def checks_as_dicts(qs) -> list[dict[str, Any]]:
 def frames_segment(name: str, frames: list[Frame]) -> PoseSegment:
     """The frames as the PoseSegment ``name``, with their temperatures (N,) deg C when every
     frame has one; a CalibrationError when they cannot be one (units, shapes)."""
-    temps = np.array([f[3] if len(f) > 3 else math.nan for f in frames], float)
+    temps = np.array([f[3] for f in frames], float)
     return PoseSegment(
         name,
         np.array([f[0] for f in frames]),

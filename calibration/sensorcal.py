@@ -92,7 +92,8 @@ TIMINGS = {"normal": NORMAL, "fast": FAST}
 #: same faces, so a still gravity direction is good to a few hundredths of a degree (the
 #: wizard's 0.25 deg is for its bias-only accelerometers) and the data, not the prior,
 #: decide (prior sd 2 %). On the autopilot's sessions the default settings left 0.13 % rms
-#: error in the gyro terms, these 0.03 % (/tmp/exp/turnparams2.py in the report).
+#: error in the gyro terms, these 0.03 % (6 gloves; docs/calibration.md, the sensor
+#: calibration's accuracy).
 SENSOR_TURNS = replace(DEFAULT_TURNS, direction_sd_deg=0.08, prior_sd=0.02)
 
 

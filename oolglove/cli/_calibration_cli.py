@@ -144,7 +144,7 @@ def stream_recorded(glove, procedure, writer, face) -> None:
     every sample, as recorded (with the temperature of the glove's last status message),
     into the procedure, its events to ``face``. No sample for :data:`NO_SAMPLES_S` s fails
     the procedure."""
-    from firmware_protocol import ImuSample
+    from firmware_protocol import DeviceStatus, ImuSample
 
     last = time.monotonic()
     while not procedure.finished:
@@ -159,12 +159,24 @@ def stream_recorded(glove, procedure, writer, face) -> None:
                 )
             continue
         if not isinstance(r.message, ImuSample):
-            writer.add(r, stats=glove.stats)
+            # a device status is recorded with the link's counters of that moment
+            writer.add(r, stats=glove.stats if isinstance(r.message, DeviceStatus) else None)
             continue
         last = now
         fed = writer.add(r, r.message.accel_mps2(glove.ranges), r.message.gyro_rps(glove.ranges))
         if fed is not None:
             face.events(feed_frame(procedure, *fed))
+
+
+def announce_connected(face, url: str, side: str, info, recording: Path) -> None:
+    """Tell the face which glove is connected and where its session is recorded (the
+    ``connected`` event with ``--jsonl``)."""
+    if isinstance(face, JsonFace):
+        face.emit({"event": "connected", "url": url, "side": side,
+                   "rate_hz": getattr(info, "sample_rate_hz", None),
+                   "recording": str(recording)})  # fmt: skip
+    else:
+        face.info(f"glove {url}: {side}; recording the session to {recording}")
 
 
 def run_with_face(args, rich_face, body) -> int:

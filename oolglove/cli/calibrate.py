@@ -26,6 +26,7 @@ from oolglove.cli._calibration_cli import (
     Formatter,
     JsonFace,
     UsageError,
+    announce_connected,
     glove_side,
     interrupted,
     link_failed,
@@ -363,8 +364,9 @@ def _from_recording(args, face, person, store) -> int:
         face.error(str(e), EXIT_FAILED)
         return EXIT_FAILED
     if wizard.result is None:
-        wizard.abort(t, "the recording ended before the calibration was complete")
-        face.error(f"{src}: the recording ended before the calibration was complete", EXIT_FAILED)
+        why = "the recording ended before the calibration was complete"
+        wizard.abort(t, why)
+        face.error(f"{src}: {why}", EXIT_FAILED)
         return EXIT_FAILED
     return _finish(args, face, person, store, wizard.result, None)
 
@@ -390,18 +392,7 @@ def _live(args, face, person, store, meas, timing_name, timings) -> int:
                 SessionInfo(side, person, meas, timing_name, "person", serial),
                 args.url,
             )
-            if isinstance(face, JsonFace):
-                face.emit(
-                    {
-                        "event": "connected",
-                        "url": args.url,
-                        "side": side,
-                        "rate_hz": getattr(info, "sample_rate_hz", None),
-                        "recording": str(rec_path),
-                    }
-                )
-            else:
-                face.info(f"glove {args.url}: {side}; recording the session to {rec_path}")
+            announce_connected(face, args.url, side, info, rec_path)
             wizard = Wizard(side, meas, timings, subject=person, sensors=args.sensor_profile)
             stream_recorded(glove, wizard, writer, face)
             with contextlib.suppress(TransportError, OSError):

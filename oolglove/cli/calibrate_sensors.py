@@ -28,6 +28,7 @@ from oolglove.cli._calibration_cli import (
     Formatter,
     JsonFace,
     UsageError,
+    announce_connected,
     glove_side,
     interrupted,
     link_failed,
@@ -195,12 +196,7 @@ def _live(args, face, out: Path, timing_name: str, timings) -> int:
             rec_path = session_path(out.parent, out.stem)
             session = SessionInfo(side, "", None, timing_name, "sensors", serial)
             writer = SessionWriter(rec_path, session, args.url)
-            if isinstance(face, JsonFace):
-                face.emit({"event": "connected", "url": args.url, "side": side,
-                           "rate_hz": getattr(info, "sample_rate_hz", None),
-                           "recording": str(rec_path)})  # fmt: skip
-            else:
-                face.info(f"glove {args.url}: {side}; recording the session to {rec_path}")
+            announce_connected(face, args.url, side, info, rec_path)
             wizard = SensorWizard(side, timings)
             stream_recorded(glove, wizard, writer, face)
             with contextlib.suppress(TransportError, OSError):

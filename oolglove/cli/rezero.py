@@ -24,6 +24,7 @@ from oolglove.cli._calibration_cli import (
     EXIT_OK,
     EXIT_TIMEOUT,
     EXIT_USAGE,
+    reported_side,
 )
 
 EPILOG = """\
@@ -176,7 +177,7 @@ def _still_frames(args):
     with open_transport(args.url) as glove:
         glove.start_stream()
         info = glove.device_info or glove.request_info()
-        side = "left" if info is not None and info.side == 0 else "right"
+        side = reported_side(info) or "right"
         if not args.jsonl:
             print(f"hold the {side} hand flat and still, fingers straight and together", flush=True)
         end = time.monotonic() + args.timeout
