@@ -229,7 +229,6 @@ class SessionWriter:
             log_ns,
         )
         if isinstance(received.message, self._DeviceStatus):
-            self._temperature_c = reported_temperature_c(received.message)
             self._add_status(received.message, stats, log_ns)
         if accel is None or received.device_time_us is None:
             return None
@@ -252,21 +251,17 @@ class SessionWriter:
         return SessionFrame(received.device_time_us * 1e-6, a, g, self._temperature_c)
 
     def _add_status(self, status, stats, log_ns: int) -> None:
+        """A device status on the status channel (with the link's counters when ``stats``
+        is given); from now on samples carry its temperature as the file stores it
+        (float32), so a re-run sees the value the live procedure saw."""
         side = self.info.side
         if stats is not None:
             msg = self._Status.from_transport_stats(stats, side, device_status=status)
         else:
-            msg = self._Status(
-                side=side,
-                health="streaming",
-                temperature_c=reported_temperature_c(status),
-                battery_v=status.battery_mv * 1e-3 if status.battery_mv else math.nan,
-                uptime_s=status.uptime_ms * 1e-3,
-                imu_errors=int(status.imu_errors),
-                fifo_overruns=int(status.fifo_overruns),
-                tx_dropped=int(status.tx_dropped),
-            )
+            temperature_c = reported_temperature_c(status)
+            msg = self._Status(side=side, health="streaming", temperature_c=temperature_c)
         self._add(self._Status, msg, log_ns)
+        self._temperature_c = float(np.float32(msg.temperature_c))
 
     def close(self, status: str, reason: str = "", takes=(), profile_json: str | None = None):
         if self._closed:

@@ -107,3 +107,30 @@ def test_any_order_of_sample_times_is_fed_or_refused_never_a_crash(steps):
     if wz.finished:  # by the reboot, or by a wait that timed out (no movement)
         assert ("clock went back" in wz.result.reason) == rebooted
         assert rebooted or wz.result.status == "timeout"
+
+
+def test_a_recorded_session_gives_back_the_frames_the_procedure_was_fed(tmp_path):
+    """What SessionWriter.add returns (fed live) and what read_session yields (fed on a
+    re-run) are the same values, the temperature of the last status included."""
+    from calibration.recording import SessionWriter, read_session
+    from firmware_protocol import DeviceStatus, ImuSample
+    from oolglove.transport.received import Received
+
+    writer = SessionWriter(tmp_path / "s.mcap", SessionInfo("right", "ada", None))
+    live = []
+    for k in range(30):
+        if k % 10 == 5:  # 31.37 C is not a float32: the file keeps float32
+            status = DeviceStatus(uptime_ms=k, temperature_cdeg=3137 + k)
+            writer.add(Received(status, 1.0 + k / 200, b"\x00status"))
+        sample = ImuSample(timestamp_us=5000 * k, side=1, status=(1,) * 6,
+                           accel=(1000 + k,) * 18, gyro=(7 * k,) * 18)  # fmt: skip
+        r = Received(sample, 1.0 + k / 200, b"\x00sample", 5000 * k)
+        live.append(writer.add(r, sample.accel_mps2(), sample.gyro_rps()))
+    writer.close("ok")
+    replayed = list(read_session(tmp_path / "s.mcap")[1])
+    assert len(replayed) == len(live) == 30
+    assert np.isnan(live[0].temperature_c) and live[-1].temperature_c == pytest.approx(31.62)
+    for a, b in zip(live, replayed, strict=True):
+        assert a.t == b.t and np.array_equal(a.accel, b.accel) and np.array_equal(a.gyro, b.gyro)
+        assert a.temperature_c == b.temperature_c or (np.isnan(a.temperature_c)
+                                                     and np.isnan(b.temperature_c))  # fmt: skip
