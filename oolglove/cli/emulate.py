@@ -80,7 +80,7 @@ def _autopilot(args: argparse.Namespace, core) -> None:
     """Put the autopilot in the core (ValueError for bad options) and say what it is."""
     from oolglove.emulator.autopilot import Autopilot, parse_faults
 
-    procedure = getattr(args, "autopilot_procedure", "person")
+    procedure = args.autopilot_procedure
     if not args.autopilot:
         if args.fast or args.autopilot_faults or args.autopilot_truth or procedure != "person":
             raise ValueError(
